@@ -1,0 +1,250 @@
+"""The event-segmented flow: the state after one or n forcing periods, exact at every switch.
+
+Each segment integrates the smooth field of one frozen contact region with diffrax until the
+event "left the region" fires. The event has no root finder, so the solve stops at the end of
+the real step that crossed the surface; the switch is then located with real solver steps
+(a second-order Taylor guess followed by a Newton correction), never from the dense
+interpolant, which would cap the accuracy near 1e-10.
+
+The switch time carries no derivative (`stop_gradient`): the fields of both regions agree on
+the surface (the saltation matrix is the identity), so this is exact for derivatives with
+respect to the initial state and to every model parameter.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float, Int
+
+from ._model import SEPARATED, exit_condition, phase_field, region_of
+from ._params import Model
+from ._results import RESULTS
+
+_TERM = diffrax.ODETerm(phase_field)
+_LANDING_NEWTON_STEPS = 2  # Taylor guess then Newton; residual ε changes the state by O(ε²)
+
+
+class Integrator(eqx.Module):
+    """Integration settings of the period map.
+
+    Attributes:
+        rtol, atol: tolerances of the adaptive Runge–Kutta solver (per segment).
+        max_steps: step capacity of one segment (static).
+        max_segments: capacity of contact segments per call, i.e. switches + 1 (static).
+        solver: the diffrax solver (explicit Runge–Kutta; Dopri8 by default).
+    """
+
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    max_steps: int = eqx.field(static=True, default=4096)
+    max_segments: int = eqx.field(static=True, default=32)
+    solver: diffrax.AbstractSolver = diffrax.Dopri8(scan_kind="lax")
+
+
+class Flow(eqx.Module):
+    """What one call of the segmented flow returns.
+
+    Attributes:
+        y: state [X, X'] at the end.
+        switch_phase: mesh phase θ of each contact switch (padded with +inf).
+        switch_region: contact region entered at each switch (padded with 2).
+        n_switches: number of switches found.
+        initial_region: contact region at the start.
+        samples: states at the requested phases, or None.
+        result: a RESULTS code.
+    """
+
+    y: Float[Array, " 2"]
+    switch_phase: Float[Array, " K"]
+    switch_region: Int[Array, " K"]
+    n_switches: Int[Array, ""]
+    initial_region: Int[Array, ""]
+    samples: Float[Array, "S 2"] | None
+    result: RESULTS
+
+
+def _rk_step(integrator, t0, t1, y0, args):
+    """One real step of the solver from t0 to t1 (either direction)."""
+    solver = integrator.solver
+    state = solver.init(_TERM, t0, t1, y0, args)
+    y1, _, _, _, _ = solver.step(_TERM, t0, t1, y0, args, state, made_jump=False)
+    return y1
+
+
+def _taylor_root(g, g1, g2, lo, hi):
+    """Root Δ ∈ [lo, hi] nearest 0 of g + g1 Δ + g2 Δ²/2, falling back to the linear root."""
+    safe_g1 = jnp.where(g1 == 0, 1.0, g1)
+    linear = jnp.where(g1 == 0, 0.0, -g / safe_g1)
+    a, b = 0.5 * g2, g1
+    disc = b**2 - 4 * a * g
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    q = -0.5 * (b + jnp.where(b >= 0, sq, -sq))
+    safe_a = jnp.where(a == 0, 1.0, a)
+    safe_q = jnp.where(q == 0, 1.0, q)
+    roots = jnp.stack([q / safe_a, g / safe_q])
+    ok = (roots >= lo) & (roots <= hi) & (disc >= 0) & (a != 0) & (q != 0)
+    nearest = jnp.min(jnp.where(ok, jnp.abs(roots), jnp.inf))
+    best = jnp.where(ok & (jnp.abs(roots) == nearest), roots, 0.0).sum()
+    return jnp.clip(jnp.where(jnp.isfinite(nearest), best, linear), lo, hi)
+
+
+def _land_on_surface(integrator, t_b, y_b, t_lo, args):
+    """Step back from the end of the crossing step onto the surface X = ±1 it crossed."""
+    model, region = args
+    surface = jnp.where(region == SEPARATED, jnp.sign(y_b[0]), region)
+
+    def newton(carry, _):
+        t, y = carry
+        dy = phase_field(t, y, args)
+        # g = X − surface and its first two θ-derivatives: X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄.
+        delta = _taylor_root(y[0] - surface, dy[0], dy[1] / model.w, t_lo - t, t_b - t)
+        t_new = lax.stop_gradient(t + delta)
+        return (t_new, _rk_step(integrator, t, t_new, y, args)), None
+
+    (t_s, y_s), _ = lax.scan(newton, (t_b, y_b), None, length=_LANDING_NEWTON_STEPS)
+    return t_s, y_s, surface
+
+
+class _LoopState(eqx.Module):
+    t: Float[Array, ""]
+    y: Float[Array, " 2"]
+    region: Int[Array, ""]
+    n_seg: Int[Array, ""]
+    switch_phase: Float[Array, " K"]
+    switch_region: Int[Array, " K"]
+    samples: Float[Array, "S 2"] | None
+    result: RESULTS
+
+
+def segmented_flow(
+    model: Model,
+    y0: Float[Array, " 2"],
+    t_end,
+    integrator: Integrator = Integrator(),
+    sample_phases: Float[Array, " S"] | None = None,
+) -> Flow:
+    """Integrate from mesh phase 0 to t_end, switching contact regions exactly.
+
+    Args:
+        model: the non-dimensional model.
+        y0: initial state [X, X'].
+        t_end: final mesh phase (2π n for n forcing periods).
+        integrator: integration settings.
+        sample_phases: increasing phases in [0, t_end] at which to record the state.
+    """
+    y0 = jnp.asarray(y0, dtype=float)
+    t_end = jnp.asarray(t_end, dtype=float)
+    k = integrator.max_segments
+    controller = diffrax.PIDController(rtol=integrator.rtol, atol=integrator.atol)
+    event = diffrax.Event(exit_condition, direction=False, root_finder=None)
+    region0 = region_of(y0)
+
+    def cond(s: _LoopState):
+        return (s.t < t_end) & (s.n_seg < k) & (s.result == RESULTS.successful)
+
+    def body(s: _LoopState):
+        args = (model, s.region)
+        if sample_phases is None:
+            saveat = diffrax.SaveAt(t1=True)
+        else:
+            saveat = diffrax.SaveAt(t1=True, ts=jnp.clip(sample_phases, s.t, t_end))
+        sol = diffrax.diffeqsolve(
+            _TERM,
+            integrator.solver,
+            s.t,
+            t_end,
+            None,
+            s.y,
+            args,
+            saveat=saveat,
+            stepsize_controller=controller,
+            event=event,
+            max_steps=integrator.max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
+        t_b, y_b = sol.ts[-1], sol.ys[-1]
+        switched = sol.result == diffrax.RESULTS.event_occurred
+        ok = switched | (sol.result == diffrax.RESULTS.successful)
+        t_s, y_s, surface = _land_on_surface(integrator, t_b, y_b, s.t, args)
+        new_region = jnp.where(s.region == SEPARATED, surface.astype(int), SEPARATED)
+        t_next = jnp.where(switched, t_s, t_end)
+        y_next = jnp.where(switched, y_s, y_b)
+        samples = s.samples
+        if sample_phases is not None:
+            mine = (sample_phases >= s.t)[:, None]
+            samples = jnp.where(mine, sol.ys[:-1], samples)
+        slot = jnp.minimum(s.n_seg, k - 1)
+        switch_phase = s.switch_phase.at[slot].set(
+            jnp.where(switched, lax.stop_gradient(t_s), s.switch_phase[slot])
+        )
+        switch_region = s.switch_region.at[slot].set(
+            jnp.where(switched, new_region, s.switch_region[slot])
+        )
+        result = RESULTS.where(ok, RESULTS.successful, RESULTS.ode_failed)
+        result = RESULTS.where(
+            jnp.all(jnp.isfinite(y_next)) | ~ok, result, RESULTS.nonfinite
+        )
+        return _LoopState(
+            t=t_next,
+            y=y_next,
+            region=jnp.where(switched, new_region, s.region),
+            n_seg=s.n_seg + switched.astype(int),
+            switch_phase=switch_phase,
+            switch_region=switch_region,
+            samples=samples,
+            result=result,
+        )
+
+    init = _LoopState(
+        t=jnp.zeros(()),
+        y=y0,
+        region=region0,
+        n_seg=jnp.zeros((), int),
+        switch_phase=jnp.full((k,), jnp.inf),
+        switch_region=jnp.full((k,), 2),
+        samples=None if sample_phases is None else jnp.zeros((sample_phases.shape[0], 2)),
+        result=RESULTS.successful,
+    )
+    final = lax.while_loop(cond, body, init)
+    result = RESULTS.where(
+        (final.t < t_end) & (final.result == RESULTS.successful),
+        RESULTS.too_many_switches,
+        final.result,
+    )
+    return Flow(
+        y=final.y,
+        switch_phase=final.switch_phase,
+        switch_region=final.switch_region,
+        n_switches=final.n_seg,
+        initial_region=region0,
+        samples=final.samples,
+        result=result,
+    )
+
+
+def period_map(
+    model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()
+) -> Flow:
+    """The state after n forcing periods (mesh phase 0 → 2π n) from y0."""
+    return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator)
+
+
+def sample_phases(n_periods: int, samples_per_period: int) -> Float[Array, " S"]:
+    """Equally spaced phases over n periods, endpoint excluded."""
+    total = n_periods * samples_per_period
+    return jnp.arange(total) * (2 * jnp.pi * n_periods / total)
+
+
+def sampled_period(
+    model: Model,
+    y0,
+    n_periods: int = 1,
+    samples_per_period: int = 256,
+    integrator: Integrator = Integrator(),
+) -> Flow:
+    """The period map with the orbit sampled at equally spaced phases (dense output)."""
+    phases = sample_phases(n_periods, samples_per_period)
+    return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator, phases)
