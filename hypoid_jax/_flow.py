@@ -13,7 +13,6 @@ respect to the initial state and to every model parameter.
 
 import diffrax
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, Float, Int
@@ -146,10 +145,10 @@ def segmented_flow(
 
     def body(s: _LoopState):
         args = (model, s.region)
-        if sample_phases is None:
-            saveat = diffrax.SaveAt(t1=True)
-        else:
-            saveat = diffrax.SaveAt(t1=True, ts=jnp.clip(sample_phases, s.t, t_end))
+        subs = [diffrax.SubSaveAt(t1=True)]
+        if sample_phases is not None:
+            subs.append(diffrax.SubSaveAt(ts=jnp.clip(sample_phases, s.t, t_end)))
+        saveat = diffrax.SaveAt(subs=subs)
         sol = diffrax.diffeqsolve(
             _TERM,
             integrator.solver,
@@ -165,7 +164,7 @@ def segmented_flow(
             adjoint=diffrax.ForwardMode(),
             throw=False,
         )
-        t_b, y_b = sol.ts[-1], sol.ys[-1]
+        t_b, y_b = sol.ts[0][-1], sol.ys[0][-1]
         switched = sol.result == diffrax.RESULTS.event_occurred
         ok = switched | (sol.result == diffrax.RESULTS.successful)
         t_s, y_s, surface = _land_on_surface(integrator, t_b, y_b, s.t, args)
@@ -175,7 +174,7 @@ def segmented_flow(
         samples = s.samples
         if sample_phases is not None:
             mine = (sample_phases >= s.t)[:, None]
-            samples = jnp.where(mine, sol.ys[:-1], samples)
+            samples = jnp.where(mine, sol.ys[1], samples)
         slot = jnp.minimum(s.n_seg, k - 1)
         switch_phase = s.switch_phase.at[slot].set(
             jnp.where(switched, lax.stop_gradient(t_s), s.switch_phase[slot])
@@ -184,9 +183,7 @@ def segmented_flow(
             jnp.where(switched, new_region, s.switch_region[slot])
         )
         result = RESULTS.where(ok, RESULTS.successful, RESULTS.ode_failed)
-        result = RESULTS.where(
-            jnp.all(jnp.isfinite(y_next)) | ~ok, result, RESULTS.nonfinite
-        )
+        result = RESULTS.where(jnp.all(jnp.isfinite(y_next)) | ~ok, result, RESULTS.nonfinite)
         return _LoopState(
             t=t_next,
             y=y_next,
@@ -225,9 +222,7 @@ def segmented_flow(
     )
 
 
-def period_map(
-    model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()
-) -> Flow:
+def period_map(model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()) -> Flow:
     """The state after n forcing periods (mesh phase 0 → 2π n) from y0."""
     return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator)
 

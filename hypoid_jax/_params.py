@@ -288,9 +288,7 @@ def gear_parameters(
             )
         for k, v in parts.items():
             _require(k, v, lambda x: x > 0, "> 0")
-        mass = 1.0 / (
-            pinion_base_radius**2 / pinion_inertia + gear_base_radius**2 / gear_inertia
-        )
+        mass = 1.0 / (pinion_base_radius**2 / pinion_inertia + gear_base_radius**2 / gear_inertia)
     _require("mass", mass, lambda v: v > 0, "> 0 kg")
     _require("mesh_stiffness", mesh_stiffness, lambda v: v > 0, "> 0 N/m")
     _require("half_backlash", half_backlash, lambda v: v > 0, "> 0 m")

@@ -1,0 +1,100 @@
+"""Response measures of a periodic orbit, non-dimensional and in physical units."""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from ._flow import Integrator, sample_phases, sampled_period
+from ._model import BACK, SEPARATED, acceleration, mesh_force
+from ._params import GearParameters, Model
+
+NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
+REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
+N_HARMONICS = 8
+
+
+class Measures(eqx.Module):
+    """Non-dimensional response measures of one orbit (X = δ/b, τ = ω_n t).
+
+    Attributes:
+        x_max, x_min: extremes of X (refined between samples with the exact derivatives).
+        amplitude: (x_max − x_min)/2.
+        mean, rms: mean of X and RMS of X about its mean.
+        force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b).
+        accel_max: max |X''| (d²X/dτ²), the gear-body acceleration (noise proxy).
+        regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
+        harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the mean).
+    """
+
+    x_max: Float[Array, ""]
+    x_min: Float[Array, ""]
+    amplitude: Float[Array, ""]
+    mean: Float[Array, ""]
+    rms: Float[Array, ""]
+    force_max: Float[Array, ""]
+    force_min: Float[Array, ""]
+    accel_max: Float[Array, ""]
+    regime: Int[Array, ""]
+    harmonics: Float[Array, " H"]
+
+
+def _refined_extreme(x, xt, xtt, sign):
+    """Extreme of X near the best sample by a second-order Taylor step (X_θ, X_θθ exact)."""
+    k = jnp.argmax(sign * x)
+    safe = jnp.where(xtt[k] == 0, 1.0, xtt[k])
+    delta = jnp.where(xtt[k] == 0, 0.0, -xt[k] / safe)
+    return x[k] + xt[k] * delta + 0.5 * xtt[k] * delta**2
+
+
+def contact_regime(flow) -> Int[Array, ""]:
+    """Worst contact regime visited by a flow (initial region and every switch)."""
+    valid = jnp.arange(flow.switch_region.shape[0]) < flow.n_switches
+    regions = jnp.where(valid, flow.switch_region, flow.initial_region)
+    lost = jnp.any(regions == SEPARATED) | (flow.initial_region == SEPARATED)
+    back = jnp.any(regions == BACK) | (flow.initial_region == BACK)
+    return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
+
+
+def measure_orbit(
+    model: Model,
+    s,
+    n_periods: int = 1,
+    samples_per_period: int = 256,
+    integrator: Integrator = Integrator(),
+) -> Measures:
+    """Sample the orbit through s over n periods and compute its response measures."""
+    flow = sampled_period(model, s, n_periods, samples_per_period, integrator)
+    theta = sample_phases(n_periods, samples_per_period)
+    x, v = flow.samples[:, 0], flow.samples[:, 1]
+    a = acceleration(model, theta, flow.samples)
+    xt, xtt = v / model.w, a / model.w**2
+    x_max = _refined_extreme(x, xt, xtt, 1.0)
+    x_min = _refined_extreme(x, xt, xtt, -1.0)
+    force = mesh_force(model, theta, x)
+    spectrum = jnp.abs(jnp.fft.rfft(x)) / x.shape[0]
+    spectrum = spectrum.at[1:].multiply(2.0)
+    return Measures(
+        x_max=x_max,
+        x_min=x_min,
+        amplitude=0.5 * (x_max - x_min),
+        mean=jnp.mean(x),
+        rms=jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2)),
+        force_max=jnp.max(force),
+        force_min=jnp.min(force),
+        accel_max=jnp.max(jnp.abs(a)),
+        regime=contact_regime(flow),
+        harmonics=spectrum[:N_HARMONICS],
+    )
+
+
+def physical_measures(measures: Measures, gear: GearParameters) -> dict:
+    """Physical-unit view of the measures: DTE (µm), mesh force (N), dynamic factor, m/s²."""
+    return {
+        "dte_max_um": gear.dte_um(measures.x_max),
+        "dte_min_um": gear.dte_um(measures.x_min),
+        "dte_pp_um": gear.dte_um(measures.x_max - measures.x_min),
+        "dte_rms_um": gear.dte_um(measures.rms),
+        "max_mesh_force_N": gear.force_n(measures.force_max),
+        "dynamic_factor": gear.force_n(measures.force_max) / gear.mean_force,
+        "max_dte_acceleration_m_s2": gear.acceleration(measures.accel_max),
+    }
