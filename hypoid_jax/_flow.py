@@ -20,6 +20,7 @@ from jaxtyping import Array, Float, Int
 from ._model import SEPARATED, exit_condition, phase_field, region_of
 from ._params import Model
 from ._results import RESULTS
+from ._stepping import GrazingSafeController
 
 _TERM = diffrax.ODETerm(phase_field)
 _LANDING_NEWTON_STEPS = 2  # Taylor guess then Newton; residual ε changes the state by O(ε²)
@@ -32,6 +33,7 @@ class Integrator(eqx.Module):
         rtol, atol: tolerances of the adaptive Runge–Kutta solver (per segment).
         max_steps: step capacity of one segment (static).
         max_segments: capacity of contact segments per call, i.e. switches + 1 (static).
+        dtmax: largest step in mesh phase (rad); the grazing-safe cap applies below it.
         solver: the diffrax solver (explicit Runge–Kutta; Dopri8 by default).
     """
 
@@ -39,6 +41,7 @@ class Integrator(eqx.Module):
     atol: float = 1e-12
     max_steps: int = eqx.field(static=True, default=4096)
     max_segments: int = eqx.field(static=True, default=32)
+    dtmax: float = 0.25
     solver: diffrax.AbstractSolver = diffrax.Dopri8(scan_kind="lax")
 
 
@@ -136,7 +139,9 @@ def segmented_flow(
     y0 = jnp.asarray(y0, dtype=float)
     t_end = jnp.asarray(t_end, dtype=float)
     k = integrator.max_segments
-    controller = diffrax.PIDController(rtol=integrator.rtol, atol=integrator.atol)
+    controller = GrazingSafeController(
+        diffrax.PIDController(rtol=integrator.rtol, atol=integrator.atol), integrator.dtmax
+    )
     event = diffrax.Event(exit_condition, direction=False, root_finder=None)
     region0 = region_of(y0)
 
