@@ -1,0 +1,285 @@
+"""TOML configuration files: physical `[gear]` or non-dimensional `[model]` parameters.
+
+A configuration holds at most one parameter table:
+
+    [gear]   physical parameters, the keyword names of :func:`gear_parameters`, SI units.
+             A length key may carry a unit suffix instead: ``_um`` (µm) or ``_mm`` (mm), for
+             half_backlash, pinion_base_radius, gear_base_radius and ste_harmonics (whose
+             amplitudes are lengths; phases are always in rad). No other unit suffixes exist.
+    [model]  the non-dimensional model: zeta, Fm, stiffness = [[a_n, φ_n], ...] meaning
+             κ = 1 + Σ a_n cos(n ω̄ τ + φ_n), ste = [[ē_n, ψ_n], ...] meaning
+             Ē = ω̄² Σ n² ē_n cos(n ω̄ τ + ψ_n).
+
+Missing keys are errors, unless the table says ``base = "reference"``: then every key not
+given falls back to the built-in reference set, in its canonical physical form (m_eq, k0,
+harmonics, b, ζ, F_m in N; for [model]: ζ, F̄m, harmonics). A fallback is skipped where the
+user gave any alternative input for the same quantity (inertias instead of mass, damping
+instead of zeta, Fm_bar or pinion_torque instead of mean_force). With no configuration, or a
+file holding neither table, the problem is the built-in reference set. Any other table
+(``[continuation]``, ``[study]``, ...) is passed through raw in :attr:`Problem.extra` for the
+layers that use it; unknown keys inside [gear] or [model] are errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import os
+import tomllib
+from collections.abc import Mapping
+
+from ._params import GearParameters, Model, gear_parameters, reference_gear
+
+REFERENCE = "built-in reference set"
+
+_NUMBER, _COUNT, _HARMONICS = "number", "integer", "harmonics"
+_GEAR_KEYS = {
+    "mass": _NUMBER,
+    "pinion_inertia": _NUMBER,
+    "gear_inertia": _NUMBER,
+    "pinion_base_radius": _NUMBER,
+    "gear_base_radius": _NUMBER,
+    "mesh_stiffness": _NUMBER,
+    "stiffness_harmonics": _HARMONICS,
+    "ste_harmonics": _HARMONICS,
+    "half_backlash": _NUMBER,
+    "zeta": _NUMBER,
+    "damping": _NUMBER,
+    "Fm_bar": _NUMBER,
+    "mean_force": _NUMBER,
+    "pinion_torque": _NUMBER,
+    "pinion_teeth": _COUNT,
+    "gear_teeth": _COUNT,
+}
+_GEAR_REQUIRED = ("mesh_stiffness", "half_backlash", "pinion_teeth", "gear_teeth")
+_LENGTH_KEYS = ("half_backlash", "pinion_base_radius", "gear_base_radius", "ste_harmonics")
+_UNITS = {"_um": ("µm", 1e6), "_mm": ("mm", 1e3)}  # suffix: (name, how many per metre)
+_MODEL_KEYS = {"zeta": _NUMBER, "Fm": _NUMBER, "stiffness": _HARMONICS, "ste": _HARMONICS}
+_MODEL_REQUIRED = ("zeta", "Fm")
+_BASES = ("reference",)
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the one-line message names the offending key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """A loaded problem: the physical gear set (if any) and the non-dimensional model.
+
+    Attributes:
+        gear: the physical parameters, or None when only a [model] table was given (then
+            no output in physical units exists).
+        extra: every other table of the file, raw (e.g. ``{"continuation": {...}}``).
+        source: the file it came from, or :data:`REFERENCE`.
+    """
+
+    gear: GearParameters | None
+    base_model: Model
+    extra: dict = dataclasses.field(default_factory=dict)
+    source: str = REFERENCE
+
+    def model(self, w) -> Model:
+        """The non-dimensional model at frequency ratio ω̄ = w (> 0)."""
+        return dataclasses.replace(self.base_model, w=w)
+
+
+def reference_problem() -> Problem:
+    """The built-in reference set as a Problem."""
+    gear = reference_gear()
+    return Problem(gear=gear, base_model=gear.to_model(1.0))
+
+
+def load_problem(path: str | os.PathLike | None = None) -> Problem:
+    """Read a TOML configuration file; no path gives the built-in reference set.
+
+    Raises:
+        ConfigError: for an unreadable file, invalid TOML or any invalid key.
+    """
+    if path is None:
+        return reference_problem()
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as e:
+        raise ConfigError(f"config {os.fspath(path)}: cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config {os.fspath(path)}: invalid TOML: {e}") from None
+    return problem_from_dict(data, source=os.fspath(path))
+
+
+def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
+    """Build a Problem from already-parsed TOML data (see the module docstring)."""
+    for key, value in data.items():
+        if not isinstance(value, Mapping):
+            raise ConfigError(
+                f"config: unknown top-level key {key!r}; settings belong in a table"
+                " such as [gear] or [model]"
+            )
+    if "gear" in data and "model" in data:
+        raise ConfigError("config: give either a [gear] or a [model] table, not both")
+    extra = {k: dict(v) for k, v in data.items() if k not in ("gear", "model")}
+    if "gear" in data:
+        gear = _gear_from_table(data["gear"])
+        return Problem(gear=gear, base_model=gear.to_model(1.0), extra=extra, source=source)
+    if "model" in data:
+        return Problem(
+            gear=None, base_model=_model_from_table(data["model"]), extra=extra, source=source
+        )
+    return dataclasses.replace(reference_problem(), extra=extra, source=source)
+
+
+# -- [gear] ------------------------------------------------------------------------------
+
+
+def _gear_from_table(table: Mapping) -> GearParameters:
+    values, keys = _read_table("gear", table, _GEAR_KEYS, _gear_key)
+    if table.get("base") == "reference":
+        values = {**_gear_fallback(values), **values}
+    missing = [k for k in _GEAR_REQUIRED if k not in values]
+    if missing:
+        raise ConfigError(f"config [gear]: missing required key {_spelling(missing[0])}")
+    try:
+        return gear_parameters(**values)
+    except ValueError as e:
+        raise _wrapped("gear", e, keys) from None
+
+
+def _gear_key(key: str) -> tuple[str, float]:
+    """(canonical name, units per metre) of a [gear] key; KeyError for an unknown key."""
+    if key in _GEAR_KEYS:
+        return key, 1.0
+    for suffix, (_, per_metre) in _UNITS.items():
+        base = key.removesuffix(suffix)
+        if base != key and base in _LENGTH_KEYS:
+            return base, per_metre
+    raise KeyError(key)
+
+
+def _spelling(name: str) -> str:
+    if name in _LENGTH_KEYS:
+        return f"{name} (or {name}_um, {name}_mm)"
+    return name
+
+
+def _gear_fallback(given: Mapping) -> dict:
+    """Reference values of every quantity the user gave no input for (canonical form)."""
+    ref = reference_gear()
+    out = {
+        "mesh_stiffness": float(ref.mesh_stiffness),
+        "half_backlash": float(ref.half_backlash),
+        "pinion_teeth": int(ref.pinion_teeth),
+        "gear_teeth": int(ref.gear_teeth),
+        "stiffness_harmonics": _pairs(ref.stiffness_ratio, ref.stiffness_phase),
+        "ste_harmonics": _pairs(ref.ste_amplitude, ref.ste_phase),
+    }
+    if not given.keys() & {"mass", "pinion_inertia", "gear_inertia"}:
+        out["mass"] = float(ref.mass)
+    if not given.keys() & {"zeta", "damping"}:
+        out["zeta"] = float(ref.zeta)
+    if not given.keys() & {"Fm_bar", "mean_force", "pinion_torque"}:
+        out["mean_force"] = float(ref.mean_force)
+    return out
+
+
+# -- [model] -----------------------------------------------------------------------------
+
+
+def _model_from_table(table: Mapping) -> Model:
+    values, keys = _read_table("model", table, _MODEL_KEYS, _model_key)
+    if table.get("base") == "reference":
+        ref = reference_gear().to_model(1.0)
+        fallback = {
+            "zeta": float(ref.zeta),
+            "Fm": float(ref.Fm),
+            "stiffness": _pairs(ref.stiffness_amp, ref.stiffness_phase),
+            "ste": _pairs(ref.ste_amp, ref.ste_phase),
+        }
+        values = {**fallback, **values}
+    missing = [k for k in _MODEL_REQUIRED if k not in values]
+    if missing:
+        raise ConfigError(f"config [model]: missing required key {missing[0]}")
+    try:
+        return Model.create(w=1.0, **values)
+    except ValueError as e:
+        raise _wrapped("model", e, keys) from None
+
+
+def _model_key(key: str) -> tuple[str, float]:
+    if key in _MODEL_KEYS:
+        return key, 1.0
+    raise KeyError(key)
+
+
+# -- shared ------------------------------------------------------------------------------
+
+
+def _read_table(name: str, table: Mapping, kinds: Mapping, resolve) -> tuple[dict, dict]:
+    """Type-check and unit-convert one table: (canonical values, canonical → user key)."""
+    values, keys = {}, {}
+    for key, raw in table.items():
+        where = f"config [{name}].{key}"
+        if key == "base":
+            if raw not in _BASES:
+                raise ConfigError(f"{where}: must be one of {list(_BASES)}, got {raw!r}")
+            continue
+        try:
+            canon, per_metre = resolve(key)
+        except KeyError:
+            known = [*kinds, *(k + s for k in _LENGTH_KEYS for s in _UNITS if k in kinds)]
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{where}: unknown key{hint}") from None
+        if canon in keys:
+            raise ConfigError(f"{where}: {canon} is already given as {keys[canon]}")
+        keys[canon] = key
+        values[canon] = _checked(where, kinds[canon], raw, per_metre)
+    return values, keys
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _checked(where: str, kind: str, raw, per_metre: float):
+    if kind == _NUMBER:
+        if not _is_number(raw):
+            raise ConfigError(f"{where}: must be a number, got {raw!r}")
+        return _to_si(raw, per_metre)
+    if kind == _COUNT:
+        if not isinstance(raw, int) or isinstance(raw, bool):
+            raise ConfigError(f"{where}: must be an integer, got {raw!r}")
+        return raw
+    ok = isinstance(raw, list) and all(
+        isinstance(p, list) and len(p) == 2 and all(map(_is_number, p)) for p in raw
+    )
+    if not ok:
+        raise ConfigError(f"{where}: must be a list of [amplitude, phase_rad] pairs, got {raw!r}")
+    return [[_to_si(a, per_metre), phase] for a, phase in raw]
+
+
+def _to_si(x, per_metre: float):
+    """x given in a unit with per_metre units per metre, in metres (untouched if SI)."""
+    return x if per_metre == 1.0 else x / per_metre
+
+
+def _pairs(amp, phase) -> list[list[float]]:
+    return [[float(a), float(p)] for a, p in zip(amp.tolist(), phase.tolist(), strict=True)]
+
+
+def _wrapped(table: str, error: ValueError, keys: Mapping) -> ConfigError:
+    """Turn a library ValueError into a ConfigError naming the user's key where possible."""
+    msg = " ".join(str(error).split())
+    for canon in sorted(keys, key=len, reverse=True):
+        if msg.startswith(canon + " "):
+            key, rest = keys[canon], msg[len(canon) + 1 :]
+            note = _unit_note(key)
+            return ConfigError(f"config [{table}].{key}: {rest}{note}")
+    return ConfigError(f"config [{table}]: {msg}")
+
+
+def _unit_note(key: str) -> str:
+    for suffix, (unit, _) in _UNITS.items():
+        if key.endswith(suffix):
+            return f" (converted from {unit} to m)"
+    return ""

@@ -1,0 +1,295 @@
+"""Command line entry point: ``hypoid-jax <command> [options]``.
+
+Each command is one ``_add_<command>`` function (its arguments) and one ``_run_<command>``
+function (its work), registered in :data:`_COMMANDS`. Shared helpers load the problem from
+``--config`` and write JSON to stdout. Exit codes: 0 success, 1 the computation did not
+succeed (the JSON is still written, with its result message), 2 bad arguments or config.
+
+JAX's persistent compilation cache is on by default (``$XDG_CACHE_HOME/hypoid_jax/jax``,
+else ``~/.cache/hypoid_jax/jax``); ``--no-cache`` or ``HYPOID_JAX_NO_CACHE=1`` turn it off.
+The cache refuses functions holding host callbacks, which equinox's runtime checks insert,
+so the CLI switches those checks to NaN mode (``EQX_ON_ERROR=nan``) unless the environment
+sets EQX_ON_ERROR already.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+_EQX_MODES = ("raise", "breakpoint", "nan", "off")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (never raises for user errors)."""
+    _errors_as_nan()
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, or a bad argument already reported on stderr
+        return e.code if isinstance(e.code, int) else 0
+    _configure_cache(enabled=not (args.no_cache or _env_flag("HYPOID_JAX_NO_CACHE")))
+    from ._config import ConfigError
+
+    try:
+        return args.run(args)
+    except ConfigError as e:
+        print(f"hypoid-jax {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+# -- environment -------------------------------------------------------------------------
+
+
+def _env_flag(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() not in ("", "0", "false", "no")
+
+
+def _errors_as_nan() -> None:
+    """EQX_ON_ERROR=nan unless set: equinox's checks become NaNs, not host callbacks.
+
+    Importing ``hypoid_jax.cli`` imports the ``hypoid_jax`` package, hence equinox, before
+    this runs, and equinox reads EQX_ON_ERROR once at import; its module-level copy is
+    therefore updated too (equinox 0.13.8 reads that copy whenever a check is traced).
+    """
+    mode = os.environ.setdefault("EQX_ON_ERROR", "nan")
+    errors = sys.modules.get("equinox._errors")
+    if errors is not None and mode in _EQX_MODES:
+        errors.EQX_ON_ERROR = mode
+
+
+def cache_dir() -> Path:
+    """The persistent compilation cache directory of the CLI."""
+    root = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(root) / "hypoid_jax" / "jax"
+
+
+def _configure_cache(enabled: bool) -> None:
+    import jax
+
+    jax.config.update("jax_enable_compilation_cache", enabled)
+    if enabled:
+        jax.config.update("jax_compilation_cache_dir", str(cache_dir()))
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+# -- argument parsing --------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return value
+
+
+def _common() -> argparse.ArgumentParser:
+    """Options every command takes."""
+    common = _Parser(add_help=False)
+    common.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="parameters: a [gear] (physical) or [model] (non-dimensional) table;"
+        " default: the built-in reference set",
+    )
+    common.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache (also: HYPOID_JAX_NO_CACHE=1)",
+    )
+    return common
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hypoid-jax", description="Periodic vibration of a hypoid gear pair.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    common = _common()
+    for add in _COMMANDS:
+        add(sub, common)
+    return parser
+
+
+# -- shared helpers ----------------------------------------------------------------------
+
+
+def load_problem(args):
+    """The Problem of ``--config`` (the reference set without one); ConfigError if bad."""
+    from ._config import load_problem
+
+    return load_problem(args.config)
+
+
+def _jsonable(x):
+    """Plain JSON values: arrays to (nested) lists, non-finite floats to null."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if x is None or isinstance(x, bool | str):
+        return x
+    a = np.asarray(x)
+    if a.dtype == bool:
+        return a.tolist()
+    if np.iscomplexobj(a):
+        return _jsonable(np.stack([a.real, a.imag], axis=-1))
+    if a.ndim:
+        return [_jsonable(v) for v in a]
+    v = a.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def write_json(record: dict, stream=None) -> None:
+    """Write one JSON object (indented, with a trailing newline) to stdout or a stream."""
+    stream = sys.stdout if stream is None else stream
+    json.dump(_jsonable(record), stream, indent=2, allow_nan=False)
+    stream.write("\n")
+    stream.flush()
+
+
+# -- orbit -------------------------------------------------------------------------------
+
+
+def _add_orbit(sub, common) -> None:
+    p = sub.add_parser(
+        "orbit",
+        parents=[common],
+        help="one periodic orbit: transient from rest, then Newton shooting",
+        description="Find the periodic orbit at one frequency ratio and print it as JSON.",
+    )
+    p.add_argument(
+        "--w", type=_positive_float, required=True, help="frequency ratio ω̄ = ω_m/ω_n (> 0)"
+    )
+    p.add_argument(
+        "--period", type=_positive_int, default=1, metavar="N", help="look for a period-N orbit"
+    )
+    p.add_argument(
+        "--transient-periods",
+        type=_nonnegative_int,
+        default=200,
+        metavar="P",
+        help="forcing periods of the transient that seeds Newton (default 200)",
+    )
+    p.add_argument(
+        "--max-newton-steps",
+        type=_positive_int,
+        default=30,
+        metavar="K",
+        help="Newton iteration cap (default 30)",
+    )
+    p.set_defaults(run=_run_orbit)
+
+
+def _solve_orbit(model, n_periods, shooting, transient_periods):
+    """find_orbit and measure_orbit in one compiled function (one cache entry)."""
+    from ._analysis import measure_orbit
+    from ._shooting import find_orbit
+
+    orbit = find_orbit(model, None, n_periods, shooting, transient_periods)
+    measures = measure_orbit(model, orbit.s, n_periods, integrator=shooting.integrator)
+    return orbit, measures
+
+
+@functools.cache
+def _orbit_solver():
+    import equinox as eqx
+
+    return eqx.filter_jit(_solve_orbit)
+
+
+def _run_orbit(args) -> int:
+    from ._analysis import REGIME_NAMES, physical_measures
+    from ._results import RESULTS
+    from ._shooting import Shooting
+
+    problem = load_problem(args)
+    model = problem.model(args.w)
+    shooting = Shooting(max_steps=args.max_newton_steps)
+    orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
+    gear = problem.gear
+    physical = physical_measures(m, gear) if gear is not None else {}
+    ok = bool(orbit.result == RESULTS.successful)
+    record = {
+        "w": args.w,
+        "period": args.period,
+        "source": problem.source,
+        "result": RESULTS[orbit.result],
+        "newton_steps": orbit.newton_steps,
+        "defect": orbit.defect,
+        "s": orbit.s,
+        "multipliers": orbit.multipliers,
+        "stable": bool(orbit.stable),
+        "det_check": orbit.det_error,
+        "x_max": m.x_max,
+        "x_min": m.x_min,
+        "amplitude": m.amplitude,
+        "x_mean": m.mean,
+        "x_rms": m.rms,
+        "force_max": m.force_max,
+        "force_min": m.force_min,
+        "accel_max": m.accel_max,
+        "regime": REGIME_NAMES[int(m.regime)],
+        "harmonics": m.harmonics,
+        "rpm": gear.pinion_rpm(args.w) if gear is not None else None,
+        "mesh_frequency_hz": gear.mesh_frequency_hz(args.w) if gear is not None else None,
+        "mean_force_N": gear.mean_force if gear is not None else None,
+        **{k: physical.get(k) for k in _PHYSICAL_KEYS},
+    }
+    write_json(record)
+    return 0 if ok else 1
+
+
+_PHYSICAL_KEYS = (
+    "dte_max_um",
+    "dte_min_um",
+    "dte_pp_um",
+    "dte_rms_um",
+    "max_mesh_force_N",
+    "dynamic_factor",
+    "max_dte_acceleration_m_s2",
+)
+
+_COMMANDS = (_add_orbit,)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
