@@ -4,26 +4,28 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
-from ._flow import Integrator, sample_phases, sampled_period
-from ._model import BACK, SEPARATED, acceleration, mesh_force
+from ._flow import Flow, Integrator, newton_along_orbit, sample_phases, sampled_period
+from ._model import BACK, SEPARATED, acceleration, mesh_force, region_of
 from ._params import GearParameters, Model
 
 NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
 REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
 N_HARMONICS = 8
+_EXTREMUM_NEWTON_STEPS = 2  # from the nearest sample; X is stationary, so θ errors are 2nd order
 
 
 class Measures(eqx.Module):
     """Non-dimensional response measures of one orbit (X = δ/b, τ = ω_n t).
 
     Attributes:
-        x_max, x_min: extremes of X (refined between samples with the exact derivatives).
+        x_max, x_min: extremes of X, located on the orbit (X' = 0) with real solver steps.
         amplitude: (x_max − x_min)/2.
         mean, rms: mean of X and RMS of X about its mean.
         force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b).
         accel_max: max |X''| (d²X/dτ²), the gear-body acceleration (noise proxy).
         regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
-        harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the mean).
+        harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
+            mean).
     """
 
     x_max: Float[Array, ""]
@@ -38,15 +40,7 @@ class Measures(eqx.Module):
     harmonics: Float[Array, " H"]
 
 
-def _refined_extreme(x, xt, xtt, sign):
-    """Extreme of X near the best sample by a second-order Taylor step (X_θ, X_θθ exact)."""
-    k = jnp.argmax(sign * x)
-    safe = jnp.where(xtt[k] == 0, 1.0, xtt[k])
-    delta = jnp.where(xtt[k] == 0, 0.0, -xt[k] / safe)
-    return x[k] + xt[k] * delta + 0.5 * xtt[k] * delta**2
-
-
-def contact_regime(flow) -> Int[Array, ""]:
+def contact_regime(flow: Flow) -> Int[Array, ""]:
     """Worst contact regime visited by a flow (initial region and every switch)."""
     valid = jnp.arange(flow.switch_region.shape[0]) < flow.n_switches
     regions = jnp.where(valid, flow.switch_region, flow.initial_region)
@@ -55,21 +49,38 @@ def contact_regime(flow) -> Int[Array, ""]:
     return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
 
 
-def measure_orbit(
-    model: Model,
-    s,
-    n_periods: int = 1,
-    samples_per_period: int = 256,
-    integrator: Integrator = Integrator(),
+def _extreme(model, integrator, theta, samples, sign):
+    """Extreme of X: Newton on X' = 0 from the best sample, with real solver steps."""
+    k = jnp.argmax(sign * samples[:, 0])
+    h = theta[1] - theta[0]
+    y_k = samples[k]
+    args = (model, region_of(y_k))
+
+    def velocity(y, dy):
+        return y[1], dy[1], jnp.zeros_like(y[1])
+
+    _, y = newton_along_orbit(
+        integrator,
+        args,
+        theta[k],
+        y_k,
+        theta[k] - h,
+        theta[k] + h,
+        velocity,
+        _EXTREMUM_NEWTON_STEPS,
+    )
+    return y[0]
+
+
+def measures_from_flow(
+    model: Model, flow: Flow, n_periods: int, integrator: Integrator = Integrator()
 ) -> Measures:
-    """Sample the orbit through s over n periods and compute its response measures."""
-    flow = sampled_period(model, s, n_periods, samples_per_period, integrator)
-    theta = sample_phases(n_periods, samples_per_period)
-    x, v = flow.samples[:, 0], flow.samples[:, 1]
+    """Measures of the orbit sampled by `flow` (a sampled_period over n_periods)."""
+    theta = sample_phases(n_periods, flow.samples.shape[0] // n_periods)
+    x = flow.samples[:, 0]
     a = acceleration(model, theta, flow.samples)
-    xt, xtt = v / model.w, a / model.w**2
-    x_max = _refined_extreme(x, xt, xtt, 1.0)
-    x_min = _refined_extreme(x, xt, xtt, -1.0)
+    x_max = _extreme(model, integrator, theta, flow.samples, 1.0)
+    x_min = _extreme(model, integrator, theta, flow.samples, -1.0)
     force = mesh_force(model, theta, x)
     spectrum = jnp.abs(jnp.fft.rfft(x)) / x.shape[0]
     spectrum = spectrum.at[1:].multiply(2.0)
@@ -85,6 +96,18 @@ def measure_orbit(
         regime=contact_regime(flow),
         harmonics=spectrum[:N_HARMONICS],
     )
+
+
+def measure_orbit(
+    model: Model,
+    s,
+    n_periods: int = 1,
+    samples_per_period: int = 256,
+    integrator: Integrator = Integrator(),
+) -> Measures:
+    """Sample the orbit through s over n periods and compute its response measures."""
+    flow = sampled_period(model, s, n_periods, samples_per_period, integrator)
+    return measures_from_flow(model, flow, n_periods, integrator)
 
 
 def physical_measures(measures: Measures, gear: GearParameters) -> dict:

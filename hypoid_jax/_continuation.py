@@ -19,7 +19,8 @@ import optimistix as optx
 from jax import lax
 from jaxtyping import Array, Bool, Complex, Float, Int
 
-from ._flow import Integrator, period_map
+from ._analysis import Measures, measures_from_flow
+from ._flow import Integrator, period_map, sample_phases, segmented_flow
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import floquet_multipliers
@@ -62,6 +63,7 @@ class Continuation(eqx.Module):
         min_turn: smallest accepted cosine between consecutive tangents.
         max_steps: Newton iteration cap of the corrector (static).
         rtol, atol: Newton tolerances (atol ≈ 100 × the ODE rtol).
+        samples_per_period: orbit samples per forcing period for the measures (static).
         integrator: the period-map settings.
     """
 
@@ -77,18 +79,23 @@ class Continuation(eqx.Module):
     max_steps: int = eqx.field(static=True, default=10)
     rtol: float = 1e-9
     atol: float = 1e-8
+    samples_per_period: int = eqx.field(static=True, default=128)
     integrator: Integrator = Integrator()
 
 
-def linearise(model: Model, u, n_periods: int, parameter: str, integrator: Integrator):
-    """(∂G/∂u, flow result) at u by forward-mode autodiff through the period map."""
+def linearise(model: Model, u, n_periods: int, cont: "Continuation"):
+    """(∂G/∂u, measures, flow result) at u: forward-mode autodiff through the period map,
+    whose primal pass also samples the orbit for the response measures."""
+    phases = sample_phases(n_periods, cont.samples_per_period)
 
     def defect(u_):
-        m = set_parameter(model, parameter, u_[2])
-        flow = period_map(m, u_[:2], n_periods, integrator)
-        return flow.y - u_[:2], flow.result
+        m = set_parameter(model, cont.parameter, u_[2])
+        flow = segmented_flow(m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator, phases)
+        return flow.y - u_[:2], flow
 
-    return jax.jacfwd(defect, has_aux=True)(u)
+    jac, flow = jax.jacfwd(defect, has_aux=True)(u)
+    m = set_parameter(model, cont.parameter, u[2])
+    return jac, measures_from_flow(m, flow, n_periods, cont.integrator), flow.result
 
 
 def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Float[Array, " 3"]:
@@ -126,6 +133,7 @@ class Branch(eqx.Module):
         stable: all multipliers inside the unit circle.
         det_error: |det Φ − exp(−2ζ nT)| per point.
         newton_steps: corrector iterations per point.
+        measures: response measures per point (amplitude, extremes, regime, ...).
         n: number of valid points.
         result: why the run stopped (successful = reached a bound).
         model: the model the branch was computed for (λ as at the start).
@@ -138,6 +146,7 @@ class Branch(eqx.Module):
     stable: Bool[Array, " C"]
     det_error: Float[Array, " C"]
     newton_steps: Int[Array, " C"]
+    measures: Measures
     n: Int[Array, ""]
     result: RESULTS
     model: Model
@@ -175,17 +184,30 @@ def _point_summary(model, u, jac, n_periods: int, parameter: str):
     return mu, jnp.max(jnp.abs(mu)) < 1.0, det_error
 
 
-def _store(branch: Branch, i, u, t, mu, stable, det_error, steps) -> Branch:
+def _store(branch: Branch, i, u, t, mu, stable, det_error, steps, measures) -> Branch:
+    def put(buffer, value):
+        return buffer.at[i].set(value)
+
     return eqx.tree_at(
-        lambda b: (b.u, b.tangent, b.multipliers, b.stable, b.det_error, b.newton_steps, b.n),
+        lambda b: (
+            b.u,
+            b.tangent,
+            b.multipliers,
+            b.stable,
+            b.det_error,
+            b.newton_steps,
+            b.measures,
+            b.n,
+        ),
         branch,
         (
-            branch.u.at[i].set(u),
-            branch.tangent.at[i].set(t),
-            branch.multipliers.at[i].set(mu),
-            branch.stable.at[i].set(stable),
-            branch.det_error.at[i].set(det_error),
-            branch.newton_steps.at[i].set(steps),
+            put(branch.u, u),
+            put(branch.tangent, t),
+            put(branch.multipliers, mu),
+            put(branch.stable, stable),
+            put(branch.det_error, det_error),
+            put(branch.newton_steps, steps),
+            jax.tree.map(put, branch.measures, measures),
             i + 1,
         ),
     )
@@ -200,7 +222,7 @@ def init(
     """
     lam = get_parameter(model, cont.parameter)
     u = jnp.concatenate([jnp.asarray(s, dtype=float), jnp.asarray(lam, dtype=float)[None]])
-    jac, flow_result = linearise(model, u, n_periods, cont.parameter, cont.integrator)
+    jac, measures, flow_result = linearise(model, u, n_periods, cont)
     t = tangent(jac, jnp.array([0.0, 0.0, 1.0]) * direction)
     mu, stable, det_error = _point_summary(model, u, jac, n_periods, cont.parameter)
     c = cont.capacity
@@ -211,13 +233,16 @@ def init(
         stable=jnp.zeros(c, bool),
         det_error=jnp.full(c, jnp.nan),
         newton_steps=jnp.zeros(c, int),
+        measures=jax.tree.map(
+            lambda a: jnp.full((c,) + a.shape, jnp.nan).astype(a.dtype), measures
+        ),
         n=jnp.zeros((), int),
         result=RESULTS.where(flow_result == RESULTS.successful, RESULTS.successful, flow_result),
         model=model,
         n_periods=n_periods,
         parameter=cont.parameter,
     )
-    branch = _store(empty, 0, u, t, mu, stable, det_error, jnp.zeros((), int))
+    branch = _store(empty, 0, u, t, mu, stable, det_error, jnp.zeros((), int), measures)
     return ContinuationState(
         u=u,
         t=t,
@@ -234,7 +259,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     model, n_periods = branch.model, branch.n_periods
     u_pred = state.u + state.ds * state.t
     u_new, steps, ok = correct(model, u_pred, state.t, n_periods, cont)
-    jac, flow_result = linearise(model, u_new, n_periods, cont.parameter, cont.integrator)
+    jac, measures, flow_result = linearise(model, u_new, n_periods, cont)
     t_new = tangent(jac, state.t)
     turn = t_new @ state.t
     close = jnp.linalg.norm(u_new - u_pred) <= state.ds
@@ -243,7 +268,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
 
     mu, stable, det_error = _point_summary(model, u_new, jac, n_periods, cont.parameter)
     i = branch.n
-    stored = _store(branch, i, u_new, t_new, mu, stable, det_error, steps)
+    stored = _store(branch, i, u_new, t_new, mu, stable, det_error, steps, measures)
     branch = jax.tree.map(lambda a, b: jnp.where(accept, a, b), stored, branch)
 
     grow = jnp.where(steps <= cont.newton_fast, 1.5, 1.0)

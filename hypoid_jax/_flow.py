@@ -92,20 +92,36 @@ def _taylor_root(g, g1, g2, lo, hi):
     return jnp.clip(jnp.where(jnp.isfinite(nearest), best, linear), lo, hi)
 
 
+def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
+    """Move (t, y) along the orbit, with real solver steps, to a root of a state function.
+
+    `residual(y, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each iteration
+    takes the Taylor root nearest to the current phase within [lo, hi] and steps there. The
+    phases carry no derivative: callers use it only where that is exact (at a contact
+    switch the two fields agree; at an extremum of X its phase-derivative vanishes).
+    """
+
+    def newton(carry, _):
+        t, y = carry
+        g, g1, g2 = residual(y, phase_field(t, y, args))
+        t_new = lax.stop_gradient(t + _taylor_root(g, g1, g2, lo - t, hi - t))
+        return (t_new, _rk_step(integrator, t, t_new, y, args)), None
+
+    (t, y), _ = lax.scan(newton, (t, y), None, length=n_steps)
+    return t, y
+
+
 def _land_on_surface(integrator, t_b, y_b, t_lo, args):
     """Step back from the end of the crossing step onto the surface X = ±1 it crossed."""
     model, region = args
     surface = jnp.where(region == SEPARATED, jnp.sign(y_b[0]), region)
 
-    def newton(carry, _):
-        t, y = carry
-        dy = phase_field(t, y, args)
-        # g = X − surface and its first two θ-derivatives: X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄.
-        delta = _taylor_root(y[0] - surface, dy[0], dy[1] / model.w, t_lo - t, t_b - t)
-        t_new = lax.stop_gradient(t + delta)
-        return (t_new, _rk_step(integrator, t, t_new, y, args)), None
+    def distance(y, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
+        return y[0] - surface, dy[0], dy[1] / model.w
 
-    (t_s, y_s), _ = lax.scan(newton, (t_b, y_b), None, length=_LANDING_NEWTON_STEPS)
+    t_s, y_s = newton_along_orbit(
+        integrator, args, t_b, y_b, t_lo, t_b, distance, _LANDING_NEWTON_STEPS
+    )
     return t_s, y_s, surface
 
 
