@@ -1,0 +1,5 @@
+"""Test configuration: float64 everywhere (set before any array is made)."""
+
+import jax
+
+jax.config.update("jax_enable_x64", True)

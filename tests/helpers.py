@@ -1,0 +1,139 @@
+"""Shared test helpers: tree comparison, finite differences, the SciPy bridge, jitted kernels.
+
+The jitted kernels are module-level and take the model, state and settings as arguments, so
+each compiles once per test session whatever parameter values the tests pass; they are
+wrapped in `eqx.debug.assert_max_traces(max_traces=1)`, so a retrace anywhere fails loudly.
+Every model passed to them has one stiffness and two STE harmonics (κ ≡ 1 is written as a
+zero-amplitude harmonic) so that the array shapes never change.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import hypoid_jax as hj
+from hypoid_jax import scipy_reference as ref
+
+# Tolerances as arrays: under eqx.filter_jit they are traced, so changing them never retraces.
+TIGHT = hj.Integrator(rtol=jnp.asarray(1e-12), atol=jnp.asarray(1e-13))
+LOOSE = hj.Integrator(rtol=jnp.asarray(1e-10), atol=jnp.asarray(1e-12))
+SHOOT = hj.Shooting(rtol=jnp.asarray(1e-10), atol=jnp.asarray(1e-10), integrator=TIGHT)
+
+
+# -- comparisons ----------------------------------------------------------------------------
+def _leaf_diff(x, y) -> float:
+    """max |x − y| of one leaf pair; exact equality counts as 0 (so ±inf padding matches),
+    and integer or boolean leaves that differ count as inf."""
+    x, y = np.asarray(x), np.asarray(y)
+    if x.shape != y.shape:
+        return np.inf
+    if x.size == 0:
+        return 0.0
+    if not (np.issubdtype(x.dtype, np.inexact) and np.issubdtype(y.dtype, np.inexact)):
+        return 0.0 if np.array_equal(x, y) else np.inf
+    with np.errstate(invalid="ignore"):
+        diff = np.where(x == y, 0.0, np.abs(x - y))
+    return float(np.max(np.where(np.isnan(diff), np.inf, diff)))
+
+
+def max_abs_diff(a, b) -> float:
+    """Largest leaf-wise |a − b| of two pytrees of arrays (inf if the structures differ)."""
+    la, ta = jax.tree.flatten(eqx.filter(a, eqx.is_array))
+    lb, tb = jax.tree.flatten(eqx.filter(b, eqx.is_array))
+    if ta != tb:
+        return np.inf
+    return max((_leaf_diff(x, y) for x, y in zip(la, lb, strict=True)), default=0.0)
+
+
+def tree_allclose(a, b, *, atol=0.0) -> bool:
+    """Same structure and every array leaf within atol (exactly equal integers/flags)."""
+    return max_abs_diff(a, b) <= atol
+
+
+def rel_err(a, b) -> float:
+    """max|a − b| / max|b| (b the reference)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+# -- finite differences ---------------------------------------------------------------------
+def central_difference(f, x, h, *, richardson=True):
+    """∂f/∂x by central differences; columns are input directions (f: R^n → R^m).
+
+    With richardson=True, combines steps h and h/2 as (4 D(h/2) − D(h))/3, cancelling the
+    O(h²) truncation term.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+
+    def d(step):
+        cols = []
+        for i in range(x.size):
+            e = np.zeros_like(x)
+            e[i] = step
+            cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * step))
+        return np.stack(cols, axis=-1)
+
+    if not richardson:
+        return d(h)
+    return (4 * d(h / 2) - d(h)) / 3
+
+
+# -- the SciPy bridge -----------------------------------------------------------------------
+def to_ref(model: hj.Model) -> ref.Params:
+    """The same parameters as plain floats for scipy_reference."""
+    return ref.params(
+        float(model.zeta),
+        float(model.Fm),
+        float(model.w),
+        np.stack([np.asarray(model.stiffness_amp), np.asarray(model.stiffness_phase)], -1),
+        np.stack([np.asarray(model.ste_amp), np.asarray(model.ste_phase)], -1),
+    )
+
+
+def reference_model(w) -> hj.Model:
+    return hj.reference_gear().to_model(w)
+
+
+def linear_model(w, Fm=1.0) -> hj.Model:
+    """κ ≡ 1 (a zero stiffness harmonic keeps the shapes of the reference set)."""
+    return hj.Model.create(
+        zeta=0.05, Fm=Fm, w=w, stiffness=[[0.0, 0.0]], ste=[[0.1, 0.3], [0.02, 1.1]]
+    )
+
+
+# -- jitted kernels (one compilation each per session) --------------------------------------
+def _period_jacobians(model, y0, integrator):
+    """(flow, ∂y(T)/∂y0, ∂y(T)/∂ω̄) by jax.jacfwd through the period map."""
+
+    def end(y, w):
+        flow = hj.period_map(model.with_w(w), y, 1, integrator)
+        return flow.y, flow
+
+    (phi, dw), flow = jax.jacfwd(end, argnums=(0, 1), has_aux=True)(y0, model.w)
+    return flow, phi, dw
+
+
+def _shoot_orbit(model, guess, shooting):
+    return hj.shoot(model, guess, 1, shooting)
+
+
+def _settle_state(model, y0, integrator):
+    """The state after 200 forcing periods, and the RESULTS code."""
+    return hj.settle(model, y0, 200, 1, integrator)
+
+
+# The counted (untraced) functions, for eqx.debug.get_num_traces.
+COUNTED = {
+    f.__name__: eqx.debug.assert_max_traces(f, max_traces=1)
+    for f in (_period_jacobians, _shoot_orbit, _settle_state)
+}
+period_jacobians = eqx.filter_jit(COUNTED["_period_jacobians"])
+shoot_orbit = eqx.filter_jit(COUNTED["_shoot_orbit"])
+settle_state = eqx.filter_jit(COUNTED["_settle_state"])
+
+
+def end_state(model, y0, integrator=TIGHT) -> np.ndarray:
+    """y(T) from the JAX period map (shares the compiled period_jacobians)."""
+    flow, _, _ = period_jacobians(model, jnp.asarray(y0, dtype=float), integrator)
+    return np.asarray(flow.y)
