@@ -1,17 +1,14 @@
 """TOML configuration: [gear] / [model] tables, unit suffixes, fallbacks, error messages."""
 
+import math
+from pathlib import Path
+
 import jax
+import numpy as np
+import pytest
 
-jax.config.update("jax_enable_x64", True)
-
-import math  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-import hypoid_jax as hj  # noqa: E402
-from hypoid_jax._config import (  # noqa: E402
+import hypoid_jax as hj
+from hypoid_jax._config import (
     REFERENCE,
     ConfigError,
     load_problem,
