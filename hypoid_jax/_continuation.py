@@ -1,44 +1,41 @@
-"""Pseudo-arclength continuation of periodic orbits: a jitted loop with fixed-capacity buffers.
+"""Pseudo-arclength continuation of periodic orbits, with special points refined on the way.
 
 Unknowns u = [s, λ] (initial state and the continued model parameter). A point solves
-G(s, λ) = y(nT; s, λ) − s = 0; a step predicts along the unit tangent t (the null vector of
-∂G/∂u, oriented by the previous tangent) and corrects with optimistix Newton on
-[G(u); t·(u − u_pred)] = 0. The step size grows when Newton is quick, shrinks when it is
-slow or the tangent turns sharply, and halves on failure down to a minimum.
+G(s, λ) = y(nT; s, λ) − s = 0. A step predicts along the unit tangent t (null vector of
+∂G/∂u, oriented by the previous tangent) and corrects with Newton on
+[G(u); t·(u − u_pred)] = 0. The step grows when Newton is quick, shrinks when it is slow or
+the tangent turns sharply, and halves on failure down to a minimum.
 
-The loop is `init / step / done` over an immutable state (`ContinuationState`), advanced in
-chunks by `advance`, so long runs can report progress and be saved and resumed, and the whole
-thing runs under `jax.vmap` over parameter sets (result codes, never exceptions, inside).
+The whole run is one `lax.while_loop` whose body makes exactly one evaluation of
+(G, ∂G/∂u, orbit samples) by forward-mode autodiff through the period map, and then moves a
+small state machine: Newton iterate → accept/reject → predict, or, when a test function
+changed sign between two accepted points, Illinois trials along the arclength of that
+bracket, each trial itself a Newton solve. One evaluation site keeps the traced graph (and
+the compile time) to a single copy of the integrator, and the Jacobian of the accepted
+iterate is reused for the tangent and the Floquet multipliers at no extra cost. (The Newton
+iteration is written here rather than taken from optimistix for exactly that reason:
+`optx.root_find` would need a second copy of the flow for the Jacobian at the converged
+point; `shoot` uses optimistix.)
+
+State in, state out: `init` / `advance` (a chunk of evaluations) / `continue_orbit`, so long
+runs report progress and can be saved and resumed, and everything runs under `jax.vmap`
+over parameter sets (result codes, never exceptions, inside).
 """
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
-import optimistix as optx
 from jax import lax
 from jaxtyping import Array, Bool, Complex, Float, Int
 
 from ._analysis import Measures, measures_from_flow
-from ._flow import Integrator, period_map, sample_phases, segmented_flow
+from ._bifurcation import N_KINDS, Illinois, SpecialPoints, crossings, test_functions
+from ._flow import Integrator, sample_phases, segmented_flow
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import floquet_multipliers
 
-
-def set_parameter(model: Model, name: str, value) -> Model:
-    """Model with the scalar parameter `name` ("w", "Fm", "zeta", "ste_amp[0]", ...) set."""
-    field, index = _parse_parameter(name)
-    if index is None:
-        return eqx.tree_at(lambda m: getattr(m, field), model, jnp.asarray(value, dtype=float))
-    arr = getattr(model, field).at[index].set(value)
-    return eqx.tree_at(lambda m: getattr(m, field), model, arr)
-
-
-def get_parameter(model: Model, name: str):
-    field, index = _parse_parameter(name)
-    value = getattr(model, field)
-    return value if index is None else value[index]
+CONTINUE, REFINE = 0, 1
 
 
 def _parse_parameter(name: str):
@@ -51,18 +48,37 @@ def _parse_parameter(name: str):
     return field, (int(rest.rstrip("]")) if rest else None)
 
 
+def set_parameter(model: Model, name: str, value) -> Model:
+    """Model with the scalar parameter `name` ("w", "Fm", "zeta", "ste_amp[0]", ...) set."""
+    field, index = _parse_parameter(name)
+    value = jnp.asarray(value, dtype=float)
+    if index is not None:
+        value = getattr(model, field).at[index].set(value)
+    return eqx.tree_at(lambda m: getattr(m, field), model, value)
+
+
+def get_parameter(model: Model, name: str):
+    field, index = _parse_parameter(name)
+    value = getattr(model, field)
+    return value if index is None else value[index]
+
+
 class Continuation(eqx.Module):
-    """Settings of the continuation (arclength in the scaled space of [s, λ]).
+    """Settings of the continuation (arclength in the space of [s, λ]).
 
     Attributes:
-        parameter: name of the continued model parameter (static), "w" for ω̄.
-        bounds: (λ_min, λ_max); the run stops when a point leaves this interval.
+        parameter: name of the continued model parameter (static); "w" for ω̄.
+        bounds: (λ_min, λ_max); the run stops at the first point outside this interval.
         ds, ds_min, ds_max: initial, minimum and maximum arclength step.
-        capacity: number of points the branch buffer holds (static).
-        newton_fast, newton_slow: grow the step after ≤ fast iterations, shrink after ≥ slow.
+        capacity: points the branch buffer holds (static).
+        special_capacity: special points the buffer holds (static).
+        newton_fast, newton_slow: grow the step after ≤ fast Newton updates, shrink after
+            ≥ slow ones.
+        max_steps: Newton update cap per point.
         min_turn: smallest accepted cosine between consecutive tangents.
-        max_steps: Newton iteration cap of the corrector (static).
-        rtol, atol: Newton tolerances (atol ≈ 100 × the ODE rtol).
+        rtol, atol: Newton stops when the next update is below atol + rtol·|u|.
+        refine_tol: special points are refined until the arclength and λ steps are below it.
+        refine_max_iter: Illinois iteration cap per special point.
         samples_per_period: orbit samples per forcing period for the measures (static).
         integrator: the period-map settings.
     """
@@ -73,19 +89,30 @@ class Continuation(eqx.Module):
     ds_min: float = 1e-6
     ds_max: float = 0.15
     capacity: int = eqx.field(static=True, default=1024)
-    newton_fast: int = eqx.field(static=True, default=3)
-    newton_slow: int = eqx.field(static=True, default=6)
+    special_capacity: int = eqx.field(static=True, default=64)
+    newton_fast: int = 2
+    newton_slow: int = 5
+    max_steps: int = 8
     min_turn: float = 0.9
-    max_steps: int = eqx.field(static=True, default=10)
     rtol: float = 1e-9
-    atol: float = 1e-8
+    atol: float = 1e-9
+    refine_tol: float = 1e-9
+    refine_max_iter: int = 40
     samples_per_period: int = eqx.field(static=True, default=128)
     integrator: Integrator = Integrator()
 
 
-def linearise(model: Model, u, n_periods: int, cont: "Continuation"):
-    """(∂G/∂u, measures, flow result) at u: forward-mode autodiff through the period map,
-    whose primal pass also samples the orbit for the response measures."""
+class Evaluation(eqx.Module):
+    """G, ∂G/∂u and the response measures at one u."""
+
+    defect: Float[Array, " 2"]
+    jacobian: Float[Array, "2 3"]
+    measures: Measures
+    ok: Bool[Array, ""]
+
+
+def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
+    """The single integration site: forward-mode autodiff through the sampled period map."""
     phases = sample_phases(n_periods, cont.samples_per_period)
 
     def defect(u_):
@@ -95,32 +122,16 @@ def linearise(model: Model, u, n_periods: int, cont: "Continuation"):
 
     jac, flow = jax.jacfwd(defect, has_aux=True)(u)
     m = set_parameter(model, cont.parameter, u[2])
-    return jac, measures_from_flow(m, flow, n_periods, cont.integrator), flow.result
+    measures = measures_from_flow(m, flow, n_periods, cont.integrator)
+    ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(jac))
+    return Evaluation(flow.y - u[:2], jac, measures, ok)
 
 
 def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Float[Array, " 3"]:
     """Unit null vector of ∂G/∂u oriented along `previous` (bordered linear solve)."""
     bordered = jnp.concatenate([jacobian, previous[None, :]], axis=0)
-    rhs = jnp.zeros(3).at[2].set(1.0)
-    t = jnp.linalg.solve(bordered, rhs)
+    t = jnp.linalg.solve(bordered, jnp.zeros(3).at[2].set(1.0))
     return t / jnp.linalg.norm(t)
-
-
-def correct(model: Model, u_pred, direction, n_periods: int, cont: Continuation):
-    """Newton on [G(u); direction·(u − u_pred)] = 0 from u_pred; returns (u, steps, ok)."""
-
-    def residual(u, _):
-        m = set_parameter(model, cont.parameter, u[2])
-        flow = period_map(m, u[:2], n_periods, cont.integrator)
-        return jnp.concatenate([flow.y - u[:2], (direction @ (u - u_pred))[None]]), flow.result
-
-    solver = optx.Newton(rtol=cont.rtol, atol=cont.atol, linear_solver=lx.LU())
-    sol = optx.root_find(
-        residual, solver, u_pred, has_aux=True, max_steps=cont.max_steps, throw=False
-    )
-    ok = (sol.result == optx.RESULTS.successful) & (sol.aux == RESULTS.successful)
-    ok = ok & jnp.all(jnp.isfinite(sol.value))
-    return sol.value, sol.stats["num_steps"], ok
 
 
 class Branch(eqx.Module):
@@ -132,10 +143,11 @@ class Branch(eqx.Module):
         multipliers: Floquet multipliers (decreasing modulus).
         stable: all multipliers inside the unit circle.
         det_error: |det Φ − exp(−2ζ nT)| per point.
-        newton_steps: corrector iterations per point.
+        newton_steps: Newton updates used per point.
         measures: response measures per point (amplitude, extremes, regime, ...).
+        special: the special points found and refined along the branch.
         n: number of valid points.
-        result: why the run stopped (successful = reached a bound).
+        result: why the run stopped (successful = left the bounds).
         model: the model the branch was computed for (λ as at the start).
         n_periods, parameter: period multiple and continued parameter (static).
     """
@@ -147,6 +159,7 @@ class Branch(eqx.Module):
     det_error: Float[Array, " C"]
     newton_steps: Int[Array, " C"]
     measures: Measures
+    special: SpecialPoints
     n: Int[Array, ""]
     result: RESULTS
     model: Model
@@ -165,28 +178,59 @@ class Branch(eqx.Module):
         return set_parameter(self.model, self.parameter, self.u[i, 2])
 
 
-class ContinuationState(eqx.Module):
-    """The loop state: the current point and step, and the branch written so far."""
+class _Point(eqx.Module):
+    """A converged point with everything computed from its one evaluation."""
 
     u: Float[Array, " 3"]
-    t: Float[Array, " 3"]
-    ds: Float[Array, ""]
+    tangent: Float[Array, " 3"]
+    multipliers: Complex[Array, " 2"]
+    stable: Bool[Array, ""]
+    det_error: Float[Array, ""]
+    measures: Measures
+    psi: Float[Array, " 6"]
+
+
+class ContinuationState(eqx.Module):
+    """Loop state: the base point, the current Newton target, any refinement, the buffers."""
+
+    mode: Int[Array, ""]
+    base: _Point  # last accepted point (left end of a bracket while refining)
+    right: _Point  # accepted point whose bracket is being refined
+    ds: Float[Array, ""]  # continuation step
+    eta: Float[Array, ""]  # arclength of the current target along base.tangent
+    u_iter: Float[Array, " 3"]
+    newton_k: Int[Array, ""]
+    pending: Bool[Array, " 6"]  # kinds still to refine in the current bracket
+    kind: Int[Array, ""]
+    illinois: Illinois
+    trial: _Point  # last converged refinement trial
     done: Bool[Array, ""]
+    evaluations: Int[Array, ""]
     branch: Branch
-    steps_taken: Int[Array, ""]
 
 
-def _point_summary(model, u, jac, n_periods: int, parameter: str):
-    phi = jac[:, :2] + jnp.eye(2)
+def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, parameter) -> _Point:
+    t = tangent(ev.jacobian, t_prev)
+    phi = ev.jacobian[:, :2] + jnp.eye(2)
     mu = floquet_multipliers(phi)
     m = set_parameter(model, parameter, u[2])
     det_error = jnp.abs(jnp.linalg.det(phi) - jnp.exp(-2 * m.zeta * n_periods * m.period))
-    return mu, jnp.max(jnp.abs(mu)) < 1.0, det_error
+    return _Point(
+        u=u,
+        tangent=t,
+        multipliers=mu,
+        stable=jnp.max(jnp.abs(mu)) < 1.0,
+        det_error=det_error,
+        measures=ev.measures,
+        psi=test_functions(t, mu, ev.measures),
+    )
 
 
-def _store(branch: Branch, i, u, t, mu, stable, det_error, steps, measures) -> Branch:
+def _store(branch: Branch, p: _Point, steps, where) -> Branch:
+    i = jnp.minimum(branch.n, branch.u.shape[0] - 1)
+
     def put(buffer, value):
-        return buffer.at[i].set(value)
+        return buffer.at[i].set(jnp.where(where, value, buffer[i]))
 
     return eqx.tree_at(
         lambda b: (
@@ -201,111 +245,207 @@ def _store(branch: Branch, i, u, t, mu, stable, det_error, steps, measures) -> B
         ),
         branch,
         (
-            put(branch.u, u),
-            put(branch.tangent, t),
-            put(branch.multipliers, mu),
-            put(branch.stable, stable),
-            put(branch.det_error, det_error),
+            put(branch.u, p.u),
+            put(branch.tangent, p.tangent),
+            put(branch.multipliers, p.multipliers),
+            put(branch.stable, p.stable),
+            put(branch.det_error, p.det_error),
             put(branch.newton_steps, steps),
-            jax.tree.map(put, branch.measures, measures),
-            i + 1,
+            jax.tree.map(put, branch.measures, p.measures),
+            branch.n + where.astype(int),
         ),
     )
+
+
+def _select(pred, a, b):
+    return jax.tree.map(lambda x, y: jnp.where(pred, x, y), a, b)
+
+
+def _first(mask):
+    return jnp.argmax(mask)
+
+
+def _bracket_start(base: _Point, right: _Point, kind) -> Illinois:
+    eta_right = base.tangent @ (right.u - base.u)
+    return Illinois.start(base.psi[kind], eta_right, right.psi[kind], base.u[2], right.u[2])
 
 
 def init(
     model: Model, s, n_periods: int = 1, cont: Continuation = Continuation(), direction=1.0
 ) -> ContinuationState:
-    """Start a branch at the converged orbit s of `model` (λ read from the model).
+    """State ready to start at the orbit through s (λ read from the model).
 
-    `direction` = +1 continues towards increasing λ, −1 towards decreasing λ.
+    `direction` = +1 continues towards increasing λ, −1 towards decreasing λ. The first
+    evaluation corrects s at fixed λ (Newton), so a good guess suffices.
     """
-    lam = get_parameter(model, cont.parameter)
-    u = jnp.concatenate([jnp.asarray(s, dtype=float), jnp.asarray(lam, dtype=float)[None]])
-    jac, measures, flow_result = linearise(model, u, n_periods, cont)
-    t = tangent(jac, jnp.array([0.0, 0.0, 1.0]) * direction)
-    mu, stable, det_error = _point_summary(model, u, jac, n_periods, cont.parameter)
+    lam = jnp.asarray(get_parameter(model, cont.parameter), dtype=float)
+    u0 = jnp.concatenate([jnp.asarray(s, dtype=float), lam[None]])
+    e_lam = jnp.array([0.0, 0.0, 1.0]) * jnp.sign(direction)
+    measures = jax.eval_shape(lambda: evaluate(model, u0, n_periods, cont).measures)
+    measures = jax.tree.map(lambda a: jnp.full(a.shape, jnp.nan).astype(a.dtype), measures)
     c = cont.capacity
-    empty = Branch(
+    placeholder = _Point(
+        u=u0,
+        tangent=e_lam,
+        multipliers=jnp.full(2, jnp.nan, dtype=complex),
+        stable=jnp.asarray(False),
+        det_error=jnp.asarray(jnp.nan),
+        measures=measures,
+        psi=jnp.full(N_KINDS, jnp.nan),
+    )
+    branch = Branch(
         u=jnp.full((c, 3), jnp.nan),
         tangent=jnp.full((c, 3), jnp.nan),
         multipliers=jnp.full((c, 2), jnp.nan, dtype=complex),
         stable=jnp.zeros(c, bool),
         det_error=jnp.full(c, jnp.nan),
         newton_steps=jnp.zeros(c, int),
-        measures=jax.tree.map(
-            lambda a: jnp.full((c,) + a.shape, jnp.nan).astype(a.dtype), measures
-        ),
+        measures=jax.tree.map(lambda a: jnp.full((c,) + a.shape, a).astype(a.dtype), measures),
+        special=SpecialPoints.empty(cont.special_capacity, measures),
         n=jnp.zeros((), int),
-        result=RESULTS.where(flow_result == RESULTS.successful, RESULTS.successful, flow_result),
+        result=RESULTS.successful,
         model=model,
         n_periods=n_periods,
         parameter=cont.parameter,
     )
-    branch = _store(empty, 0, u, t, mu, stable, det_error, jnp.zeros((), int), measures)
     return ContinuationState(
-        u=u,
-        t=t,
+        mode=jnp.asarray(CONTINUE),
+        base=placeholder,
+        right=placeholder,
         ds=jnp.asarray(cont.ds, dtype=float),
-        done=flow_result != RESULTS.successful,
+        eta=jnp.zeros(()),
+        u_iter=u0,
+        newton_k=jnp.zeros((), int),
+        pending=jnp.zeros(N_KINDS, bool),
+        kind=jnp.zeros((), int),
+        illinois=Illinois.start(*(jnp.zeros(()),) * 5),
+        trial=placeholder,
+        done=jnp.asarray(False),
+        evaluations=jnp.zeros((), int),
         branch=branch,
-        steps_taken=jnp.zeros((), int),
     )
 
 
 def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
-    """One predictor–corrector attempt; accepted points are appended to the branch."""
+    """One evaluation and one move of the state machine."""
     branch = state.branch
     model, n_periods = branch.model, branch.n_periods
-    u_pred = state.u + state.ds * state.t
-    u_new, steps, ok = correct(model, u_pred, state.t, n_periods, cont)
-    jac, measures, flow_result = linearise(model, u_new, n_periods, cont)
-    t_new = tangent(jac, state.t)
-    turn = t_new @ state.t
-    close = jnp.linalg.norm(u_new - u_pred) <= state.ds
-    accept = ok & close & (flow_result == RESULTS.successful) & (turn >= cont.min_turn)
-    accept = accept & jnp.all(jnp.isfinite(t_new))
+    base = state.base
+    target = base.u + state.eta * base.tangent
+    ev = evaluate(model, state.u_iter, n_periods, cont)
+    augmented = jnp.concatenate([ev.jacobian, base.tangent[None, :]], axis=0)
+    residual = jnp.concatenate([ev.defect, (base.tangent @ (state.u_iter - target))[None]])
+    du = jnp.linalg.solve(augmented, residual)
+    finite = ev.ok & jnp.all(jnp.isfinite(du))
+    small = jnp.max(jnp.abs(du)) <= cont.atol + cont.rtol * jnp.max(jnp.abs(state.u_iter))
+    converged = finite & small
+    failed = ~converged & (~finite | (state.newton_k >= cont.max_steps))
+    iterate = ~converged & ~failed
+    point = _converged_point(model, ev, state.u_iter, base.tangent, n_periods, cont.parameter)
 
-    mu, stable, det_error = _point_summary(model, u_new, jac, n_periods, cont.parameter)
-    i = branch.n
-    stored = _store(branch, i, u_new, t_new, mu, stable, det_error, steps, measures)
-    branch = jax.tree.map(lambda a, b: jnp.where(accept, a, b), stored, branch)
+    in_continue = state.mode == CONTINUE
+    first = branch.n == 0
+    turn = point.tangent @ base.tangent
+    close = jnp.linalg.norm(state.u_iter - target) <= jnp.maximum(state.eta, cont.ds_min)
+    acceptable = converged & (first | (close & (turn >= cont.min_turn)))
+    accept = in_continue & acceptable
+    reject = in_continue & (failed | (converged & ~acceptable))
 
-    grow = jnp.where(steps <= cont.newton_fast, 1.5, 1.0)
-    grow = jnp.where(steps >= cont.newton_slow, 0.6, grow)
+    # -- continuation: store an accepted point, look for sign changes since the base -----
+    branch = _store(branch, point, state.newton_k, accept)
+    flags = crossings(base.psi, point.psi) & ~first
+    grow = jnp.where(state.newton_k <= cont.newton_fast, 1.5, 1.0)
+    grow = jnp.where(state.newton_k >= cont.newton_slow, 0.6, grow)
     grow = jnp.where(turn < 0.5 * (1.0 + cont.min_turn), jnp.minimum(grow, 0.7), grow)
-    ds = jnp.where(accept, jnp.clip(state.ds * grow, cont.ds_min, cont.ds_max), 0.5 * state.ds)
+    ds_accept = jnp.where(first, state.ds, jnp.clip(state.ds * grow, cont.ds_min, cont.ds_max))
+    start_refine = accept & jnp.any(flags)
+
+    # -- refinement: an Illinois trial converged or failed ---------------------------------
+    in_refine = state.mode == REFINE
+    trial_done = in_refine & converged
+    illinois = state.illinois.update(state.eta, point.psi[state.kind], point.u[2])
+    settled = illinois.settled(cont.refine_tol)
+    finish_kind = in_refine & (
+        failed | (converged & (settled | (illinois.iterations >= cont.refine_max_iter)))
+    )
+    last_trial = _select(trial_done, point, state.trial)
+    special = branch.special.add(
+        state.kind,
+        branch.n - 1,
+        last_trial.u,
+        last_trial.multipliers,
+        last_trial.measures,
+        jnp.where(failed, jnp.nan, illinois.precision()),
+        last_trial.psi[state.kind],
+        converged & settled,
+        finish_kind,
+    )
+    branch = eqx.tree_at(lambda b: b.special, branch, special)
+    pending = jnp.where(start_refine, flags, state.pending)
+    pending = jnp.where(finish_kind, pending.at[state.kind].set(False), pending)
+    right = _select(start_refine, point, state.right)
+    next_kind = _first(pending)
+    new_bracket = (start_refine | finish_kind) & jnp.any(pending)
+    fresh = _bracket_start(base, right, next_kind)
+    illinois = _select(new_bracket, fresh, _select(trial_done, illinois, state.illinois))
+    keep_refining = new_bracket | (trial_done & ~finish_kind)
+
+    # -- move the base: after an accept with no bracket, or when a bracket is finished -----
+    move = (accept & ~start_refine) | (finish_kind & ~jnp.any(pending))
+    new_base = _select(accept, point, right)
+    ds = jnp.where(accept, ds_accept, state.ds)
+    ds = jnp.where(reject, 0.5 * state.ds, ds)
+
+    mode = jnp.where(keep_refining, REFINE, jnp.where(move, CONTINUE, state.mode))
+    base = _select(move, new_base, base)
+    eta = jnp.where(keep_refining, illinois.trial(), jnp.where(move | reject, ds, state.eta))
+    restart = keep_refining | move | reject
+    u_iter = jnp.where(restart, base.u + eta * base.tangent, state.u_iter - du)
+    newton_k = jnp.where(restart, 0, state.newton_k + iterate.astype(int))
 
     lo, hi = cont.bounds
-    out_of_range = accept & ((u_new[2] < lo) | (u_new[2] > hi))
-    too_small = ds < cont.ds_min
-    full = branch.n >= cont.capacity
-    result = RESULTS.where(too_small & ~out_of_range, RESULTS.step_too_small, branch.result)
+    out_of_range = move & ((base.u[2] < lo) | (base.u[2] > hi))
+    too_small = reject & (ds < cont.ds_min)
+    start_failed = reject & first
+    full = move & (branch.n >= cont.capacity)
+    result = RESULTS.where(too_small, RESULTS.step_too_small, branch.result)
+    result = RESULTS.where(start_failed, RESULTS.newton_failed, result)
     result = RESULTS.where(full & ~out_of_range, RESULTS.capacity_reached, result)
     branch = eqx.tree_at(lambda b: b.result, branch, result)
     return ContinuationState(
-        u=jnp.where(accept, u_new, state.u),
-        t=jnp.where(accept, t_new, state.t),
+        mode=mode,
+        base=base,
+        right=right,
         ds=ds,
-        done=state.done | out_of_range | too_small | full,
+        eta=eta,
+        u_iter=u_iter,
+        newton_k=newton_k,
+        pending=pending,
+        kind=jnp.where(new_bracket, next_kind, state.kind),
+        illinois=illinois,
+        trial=_select(new_bracket, right, last_trial),
+        done=state.done | out_of_range | too_small | start_failed | full,
+        evaluations=state.evaluations + 1,
         branch=branch,
-        steps_taken=state.steps_taken + 1,
     )
 
 
-def advance(state: ContinuationState, cont: Continuation, max_attempts) -> ContinuationState:
-    """Run up to `max_attempts` more steps (or until done): one chunk of the run."""
-    stop = state.steps_taken + max_attempts
-
-    def cond(s):
-        return ~s.done & (s.steps_taken < stop)
-
-    return lax.while_loop(cond, lambda s: step(s, cont), state)
+def advance(state: ContinuationState, cont: Continuation, max_evaluations) -> ContinuationState:
+    """Run up to `max_evaluations` more evaluations (or until done): one chunk of the run."""
+    stop = state.evaluations + max_evaluations
+    return lax.while_loop(
+        lambda s: ~s.done & (s.evaluations < stop), lambda s: step(s, cont), state
+    )
 
 
 def continue_orbit(
     model: Model, s, n_periods: int = 1, cont: Continuation = Continuation(), direction=1.0
 ) -> Branch:
-    """The whole branch from a converged orbit in one call (jit- and vmap-friendly)."""
+    """The whole branch, special points included, in one call (jit- and vmap-friendly)."""
     state = init(model, s, n_periods, cont, direction)
     return advance(state, cont, jnp.iinfo(jnp.int32).max).branch
+
+
+def special_points(branch: Branch, *_, **__) -> SpecialPoints:
+    """The special points of a branch (they are detected and refined during continuation)."""
+    return branch.special
