@@ -271,16 +271,27 @@ def _bracket_start(base: _Point, right: _Point, kind) -> Illinois:
 
 
 def init(
-    model: Model, s, n_periods: int = 1, cont: Continuation = Continuation(), direction=1.0
+    model: Model,
+    s,
+    n_periods: int = 1,
+    cont: Continuation = Continuation(),
+    direction=1.0,
+    tangent0=None,
 ) -> ContinuationState:
     """State ready to start at the orbit through s (λ read from the model).
 
     `direction` = +1 continues towards increasing λ, −1 towards decreasing λ. The first
-    evaluation corrects s at fixed λ (Newton), so a good guess suffices.
+    evaluation corrects the guess on the plane through u0 = [s, λ] normal to `tangent0`
+    (default: λ fixed), and the branch then leaves along `tangent0`. Branch switching passes
+    the new branch's tangent here (e.g. [v, 0] at a period doubling, v the −1 eigenvector).
     """
     lam = jnp.asarray(get_parameter(model, cont.parameter), dtype=float)
     u0 = jnp.concatenate([jnp.asarray(s, dtype=float), lam[None]])
-    e_lam = jnp.array([0.0, 0.0, 1.0]) * jnp.sign(direction)
+    if tangent0 is None:
+        e_lam = jnp.array([0.0, 0.0, 1.0]) * jnp.sign(direction)
+    else:
+        e_lam = jnp.asarray(tangent0, dtype=float)
+        e_lam = e_lam / jnp.linalg.norm(e_lam)
     measures = jax.eval_shape(lambda: evaluate(model, u0, n_periods, cont).measures)
     measures = jax.tree.map(lambda a: jnp.full(a.shape, jnp.nan).astype(a.dtype), measures)
     c = cont.capacity
@@ -439,10 +450,15 @@ def advance(state: ContinuationState, cont: Continuation, max_evaluations) -> Co
 
 
 def continue_orbit(
-    model: Model, s, n_periods: int = 1, cont: Continuation = Continuation(), direction=1.0
+    model: Model,
+    s,
+    n_periods: int = 1,
+    cont: Continuation = Continuation(),
+    direction=1.0,
+    tangent0=None,
 ) -> Branch:
     """The whole branch, special points included, in one call (jit- and vmap-friendly)."""
-    state = init(model, s, n_periods, cont, direction)
+    state = init(model, s, n_periods, cont, direction, tangent0)
     return advance(state, cont, jnp.iinfo(jnp.int32).max).branch
 
 
