@@ -9,6 +9,8 @@ special point):
     branch point     det(Φ − I) changing sign where t_λ does not (a multiplier through +1
                      off a fold)
     grazing          x_min − 1 (onset of contact loss) and x_min + 1 (back-flank impact)
+    peak             dA/dη = ∇_u A · t, a local maximum of the amplitude along the branch
+                     (only + → − changes count), the resonance peak as a true extremum
 
 The continuation loop refines each bracket along the arclength with the Illinois method
 (modified regula falsi); every trial is a converged orbit on the branch. This module holds
@@ -22,29 +24,41 @@ from jaxtyping import Array, Bool, Complex, Float, Int
 
 from ._analysis import Measures
 
-FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK = range(6)
-N_KINDS = 6
-KIND_NAMES = ("fold", "period_doubling", "neimark_sacker", "branch_point", "grazing", "grazing")
+FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK = range(7)
+N_KINDS = 7
+KIND_NAMES = (
+    "fold",
+    "period_doubling",
+    "neimark_sacker",
+    "branch_point",
+    "grazing",
+    "grazing",
+    "peak",
+)
 GRAZING_SURFACE = {GRAZING_LOSS: "contact_loss", GRAZING_BACK: "back_flank"}
 
 
-def test_functions(tangent, multipliers, measures: Measures) -> Float[Array, "... 6"]:
+def test_functions(
+    tangent, multipliers, measures: Measures, amplitude_gradient
+) -> Float[Array, "... 7"]:
     """All test functions at one point (or a batch), in kind order."""
     mu1, mu2 = multipliers[..., 0], multipliers[..., 1]
     complex_pair = jnp.abs(jnp.imag(mu1)) > 0
     pd = jnp.real((1 + mu1) * (1 + mu2))
     ns = jnp.where(complex_pair, jnp.abs(mu1 * mu2) - 1.0, jnp.nan)
     bp = jnp.real((1 - mu1) * (1 - mu2))
-    return jnp.stack(
-        [tangent[..., 2], pd, ns, bp, measures.x_min - 1.0, measures.x_min + 1.0], axis=-1
-    )
+    peak = jnp.sum(amplitude_gradient * tangent, axis=-1)
+    grazing = [measures.x_min - 1.0, measures.x_min + 1.0]
+    return jnp.stack([tangent[..., 2], pd, ns, bp, *grazing, peak], axis=-1)
 
 
-def crossings(psi_left, psi_right) -> Bool[Array, " 6"]:
+def crossings(psi_left, psi_right) -> Bool[Array, " 7"]:
     """Which test functions change sign between two consecutive points."""
     change = jnp.sign(psi_left) * jnp.sign(psi_right) < 0
     # A multiplier through +1 at a fold is the fold itself, not a branch point.
-    return change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
+    change = change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
+    # Amplitude maxima only (dA/dη from + to −), not minima.
+    return change.at[PEAK].set(change[PEAK] & (psi_left[PEAK] > 0))
 
 
 class Illinois(eqx.Module):
@@ -106,8 +120,8 @@ class SpecialPoints(eqx.Module):
     """Refined special points of a branch, in fixed-capacity buffers (rows ≥ n are padding).
 
     Attributes:
-        kind: FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK
-            (−1 for padding).
+        kind: FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK,
+            PEAK (−1 for padding).
         index: the branch point after which it lies (bracket [index − 1, index]).
         u: [X(0), X'(0), λ] of the refined orbit.
         multipliers: its Floquet multipliers.

@@ -103,28 +103,32 @@ class Continuation(eqx.Module):
 
 
 class Evaluation(eqx.Module):
-    """G, ∂G/∂u and the response measures at one u."""
+    """G, ∂G/∂u, the response measures and ∂(amplitude)/∂u at one u."""
 
     defect: Float[Array, " 2"]
     jacobian: Float[Array, "2 3"]
     measures: Measures
+    amplitude_gradient: Float[Array, " 3"]
     ok: Bool[Array, ""]
 
 
 def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
-    """The single integration site: forward-mode autodiff through the sampled period map."""
+    """The single integration site: forward-mode autodiff through the sampled period map.
+
+    The measures are computed inside the differentiated function, so the gradient of the
+    amplitude (used to locate the resonance peak along the branch) comes with the same pass.
+    """
     phases = sample_phases(n_periods, cont.samples_per_period)
 
     def defect(u_):
         m = set_parameter(model, cont.parameter, u_[2])
         flow = segmented_flow(m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator, phases)
-        return flow.y - u_[:2], flow
+        measures = measures_from_flow(m, flow, n_periods, cont.integrator)
+        return (flow.y - u_[:2], measures.amplitude), (flow, measures)
 
-    jac, flow = jax.jacfwd(defect, has_aux=True)(u)
-    m = set_parameter(model, cont.parameter, u[2])
-    measures = measures_from_flow(m, flow, n_periods, cont.integrator)
+    (jac, amplitude_gradient), (flow, measures) = jax.jacfwd(defect, has_aux=True)(u)
     ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(jac))
-    return Evaluation(flow.y - u[:2], jac, measures, ok)
+    return Evaluation(flow.y - u[:2], jac, measures, amplitude_gradient, ok)
 
 
 def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Float[Array, " 3"]:
@@ -200,7 +204,7 @@ class ContinuationState(eqx.Module):
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " 3"]
     newton_k: Int[Array, ""]
-    pending: Bool[Array, " 6"]  # kinds still to refine in the current bracket
+    pending: Bool[Array, " K"]  # kinds still to refine in the current bracket
     kind: Int[Array, ""]
     illinois: Illinois
     trial: _Point  # last converged refinement trial
@@ -222,7 +226,7 @@ def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, parameter) -> 
         stable=jnp.max(jnp.abs(mu)) < 1.0,
         det_error=det_error,
         measures=ev.measures,
-        psi=test_functions(t, mu, ev.measures),
+        psi=test_functions(t, mu, ev.measures, ev.amplitude_gradient),
     )
 
 
