@@ -12,6 +12,7 @@ half; otherwise only the PID proposal and `dtmax` apply.
 import equinox as eqx
 import jax.numpy as jnp
 from diffrax import AbstractAdaptiveStepSizeController, PIDController
+from jax import lax
 
 from ._model import SEPARATED, exit_condition, phase_field
 
@@ -70,7 +71,10 @@ class GrazingSafeController(AbstractAdaptiveStepSizeController):
         return eqx.tree_at(lambda c: c.pid, self, self.pid.wrap(direction))
 
     def _cap(self, t0, t1, y, args):
-        h = jnp.minimum(jnp.minimum(t1 - t0, safe_step(t0, y, args)), self.dtmax)
+        # Like the PID factor, the cap carries no derivative: step sizes are not part of the
+        # solution being differentiated.
+        cap = lax.stop_gradient(jnp.minimum(safe_step(t0, y, args), self.dtmax))
+        h = jnp.minimum(t1 - t0, cap)
         return t0 + jnp.maximum(h, 1e-10 * (1.0 + jnp.abs(t0)))
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
