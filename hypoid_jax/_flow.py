@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, Float, Int
 
-from ._model import SEPARATED, exit_condition, phase_field, region_of
+from ._model import BACK, DRIVE, SEPARATED, exit_condition, phase_field, region_of
 from ._params import Model
 from ._results import RESULTS
 from ._stepping import GrazingSafeController
@@ -125,6 +125,22 @@ def _land_on_surface(integrator, t_b, y_b, t_lo, args):
     return t_s, y_s, surface
 
 
+def _inside(y, region):
+    """y with X moved strictly inside `region` if it lies on (or a rounding error beyond) its
+    boundary, e.g. a state just landed on a switching surface.
+
+    diffrax fires an event on any sign change of the exit condition, so a segment must start
+    with the condition > 0: a start value of 0 fires at once, and a start value of the wrong
+    sign (a landing residual of 1e-16) hides the next crossing, e.g. the way back out of a
+    shallow grazing dip. The shift (the residual plus one ulp) carries no derivative.
+    """
+    x = y[0]
+    one_in, one_out = jnp.nextafter(1.0, 0.0), jnp.nextafter(1.0, 2.0)
+    lo = jnp.where(region == DRIVE, one_out, jnp.where(region == BACK, -jnp.inf, -one_in))
+    hi = jnp.where(region == DRIVE, jnp.inf, jnp.where(region == BACK, -one_out, one_in))
+    return y.at[0].add(lax.stop_gradient(jnp.clip(x, lo, hi) - x))
+
+
 class _LoopState(eqx.Module):
     t: Float[Array, ""]
     y: Float[Array, " 2"]
@@ -191,7 +207,7 @@ def segmented_flow(
         t_s, y_s, surface = _land_on_surface(integrator, t_b, y_b, s.t, args)
         new_region = jnp.where(s.region == SEPARATED, surface.astype(int), SEPARATED)
         t_next = jnp.where(switched, t_s, t_end)
-        y_next = jnp.where(switched, y_s, y_b)
+        y_next = jnp.where(switched, _inside(y_s, new_region), y_b)
         samples = s.samples
         if sample_phases is not None:
             mine = (sample_phases >= s.t)[:, None]
@@ -218,7 +234,7 @@ def segmented_flow(
 
     init = _LoopState(
         t=jnp.zeros(()),
-        y=y0,
+        y=_inside(y0, region0),
         region=region0,
         n_seg=jnp.zeros((), int),
         switch_phase=jnp.full((k,), jnp.inf),
