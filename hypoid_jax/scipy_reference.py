@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 RTOL = 1e-12
 ATOL = 1e-12
-_MAX_SEGMENTS = 10_000
+_MAX_SEGMENTS = 2_000
 _LANDING_STEPS = 3
 
 
@@ -285,6 +285,13 @@ def flow(
             raise RuntimeError(f"solve_ivp failed at τ = {t}: {sol.message}")
         hit = [k for k, te in enumerate(sol.t_events[:-1]) if te.size]
         t_stop = float(sol.t_events[hit[0]][0]) if hit else t_hi
+        if hit and t_stop <= t + 1e-13 * max(1.0, abs(t)):
+            # The exit fired at the start: the first step went past an early return through
+            # the surface just crossed (g = 0 at the start). Retry with shorter steps.
+            step_cap = min(step_cap, t_hi - t) / 8
+            if step_cap < 1e-14 * max(1.0, t_end):
+                raise RuntimeError(f"stuck on a contact surface at τ = {t}")
+            continue
         t_ext, x_ext = sol.t_events[-1], sol.y_events[-1][:, 0] if sol.t_events[-1].size else []
         missed = [k for k, x in enumerate(x_ext) if _beyond(region, x)]
         if missed:  # a grazing excursion hidden inside one step: redo it with shorter steps
@@ -312,13 +319,13 @@ def flow(
         nfev += n_land
         u[0] = surface  # exactly on the surface (the landing residual is ~1e-16)
         x_hi, x_lo = max(x_hi, surface), min(x_lo, surface)
+        t_hi, step_cap = t_end, max_step
         new_region = int(surface) if float(u[1]) * surface > 0 else 0
-        if new_region == region:  # tangency: the velocity points back where it came from
-            new_region = 0 if region != 0 else int(surface)
+        if new_region == region:  # a tangency: the orbit touches the surface and turns back
+            continue
         region = new_region
         switch_t.append(t)
         switch_r.append(region)
-        t_hi, step_cap = t_end, max_step
     else:
         raise RuntimeError(f"more than {_MAX_SEGMENTS} contact segments")
 

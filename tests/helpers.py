@@ -137,3 +137,37 @@ def end_state(model, y0, integrator=TIGHT) -> np.ndarray:
     """y(T) from the JAX period map (shares the compiled period_jacobians)."""
     flow, _, _ = period_jacobians(model, jnp.asarray(y0, dtype=float), integrator)
     return np.asarray(flow.y)
+
+
+# -- orbits of the reference set in every contact regime (seeds for Newton) -----------------
+# (ω̄, a state within ~1e-8 of the orbit); the regime is asserted from the switch log.
+ORBITS = {
+    "no_impact": (0.3, [1.31187626, -0.01068026]),
+    "single_sided": (1.0, [0.14421673, 0.19054314]),
+    "single_sided_unstable": (1.5, [0.46557087, 0.09915074]),
+    "double_sided": (0.65, [1.60503024, 1.53889754]),
+    "double_sided_unstable": (0.6, [-0.42729381, 0.82919396]),
+}
+REGIME_OF = {
+    "no_impact": hj.NO_IMPACT,
+    "single_sided": hj.SINGLE_SIDED,
+    "single_sided_unstable": hj.SINGLE_SIDED,
+    "double_sided": hj.DOUBLE_SIDED,
+    "double_sided_unstable": hj.DOUBLE_SIDED,
+}
+
+
+def grazing_load(w) -> float:
+    """F̄m at which the linear (κ ≡ 1) orbit of linear_model(w) just touches X = 1."""
+    from scipy.optimize import minimize_scalar
+
+    p = to_ref(linear_model(w, 0.0))
+    tau = np.linspace(0.0, p.period, 4001)
+    osc = ref.linear_response(p, tau)[0] - 1.0  # X − 1 − F̄m with F̄m = 0
+    k = int(np.argmin(osc))
+    best = minimize_scalar(
+        lambda t: ref.linear_response(p, t)[0] - 1.0,
+        bracket=(tau[k - 1], tau[k], tau[k + 1]),
+        tol=1e-12,
+    )
+    return -float(best.fun)
