@@ -99,24 +99,19 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
+def _int_at_least(low: int):
+    """An argparse type: an integer >= low."""
 
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
+        return value
 
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
+    return parse
 
 
 def _common() -> argparse.ArgumentParser:
@@ -148,7 +143,7 @@ def _parser() -> argparse.ArgumentParser:
 # -- shared helpers ----------------------------------------------------------------------
 
 
-def load_problem(args):
+def problem_from_args(args):
     """The Problem of ``--config`` (the reference set without one); ConfigError if bad."""
     from ._config import load_problem
 
@@ -178,6 +173,26 @@ def _jsonable(x):
     return v
 
 
+def physical_fields(measures, gear, w) -> dict:
+    """Physical-unit fields of one orbit at ω̄ = w; all None when there is no gear set."""
+    import jax
+
+    from ._analysis import physical_measures
+    from ._params import reference_gear
+
+    def fields(g):
+        return {
+            "rpm": g.pinion_rpm(w),
+            "mesh_frequency_hz": g.mesh_frequency_hz(w),
+            "mean_force_N": g.mean_force,
+            **physical_measures(measures, g),
+        }
+
+    if gear is None:  # the same keys, every value null (eval_shape computes nothing)
+        return dict.fromkeys(jax.eval_shape(fields, reference_gear()))
+    return fields(gear)
+
+
 def write_json(record: dict, stream=None) -> None:
     """Write one JSON object (indented, with a trailing newline) to stdout or a stream."""
     stream = sys.stdout if stream is None else stream
@@ -200,18 +215,18 @@ def _add_orbit(sub, common) -> None:
         "--w", type=_positive_float, required=True, help="frequency ratio ω̄ = ω_m/ω_n (> 0)"
     )
     p.add_argument(
-        "--period", type=_positive_int, default=1, metavar="N", help="look for a period-N orbit"
+        "--period", type=_int_at_least(1), default=1, metavar="N", help="look for a period-N orbit"
     )
     p.add_argument(
         "--transient-periods",
-        type=_nonnegative_int,
+        type=_int_at_least(0),
         default=200,
         metavar="P",
         help="forcing periods of the transient that seeds Newton (default 200)",
     )
     p.add_argument(
         "--max-newton-steps",
-        type=_positive_int,
+        type=_int_at_least(1),
         default=30,
         metavar="K",
         help="Newton iteration cap (default 30)",
@@ -237,16 +252,14 @@ def _orbit_solver():
 
 
 def _run_orbit(args) -> int:
-    from ._analysis import REGIME_NAMES, physical_measures
+    from ._analysis import REGIME_NAMES
     from ._results import RESULTS
     from ._shooting import Shooting
 
-    problem = load_problem(args)
+    problem = problem_from_args(args)
     model = problem.model(args.w)
     shooting = Shooting(max_steps=args.max_newton_steps)
     orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
-    gear = problem.gear
-    physical = physical_measures(m, gear) if gear is not None else {}
     ok = bool(orbit.result == RESULTS.successful)
     record = {
         "w": args.w,
@@ -269,24 +282,11 @@ def _run_orbit(args) -> int:
         "accel_max": m.accel_max,
         "regime": REGIME_NAMES[int(m.regime)],
         "harmonics": m.harmonics,
-        "rpm": gear.pinion_rpm(args.w) if gear is not None else None,
-        "mesh_frequency_hz": gear.mesh_frequency_hz(args.w) if gear is not None else None,
-        "mean_force_N": gear.mean_force if gear is not None else None,
-        **{k: physical.get(k) for k in _PHYSICAL_KEYS},
+        **physical_fields(m, problem.gear, args.w),
     }
     write_json(record)
     return 0 if ok else 1
 
-
-_PHYSICAL_KEYS = (
-    "dte_max_um",
-    "dte_min_um",
-    "dte_pp_um",
-    "dte_rms_um",
-    "max_mesh_force_N",
-    "dynamic_factor",
-    "max_dte_acceleration_m_s2",
-)
 
 _COMMANDS = (_add_orbit,)
 
