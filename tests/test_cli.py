@@ -81,14 +81,23 @@ def _flow(s, n_periods=1, samples=None):
     return sol
 
 
-def _monodromy_fd(s, h=1e-6):
-    cols = []
-    for j in range(2):
-        e = np.zeros(2)
-        e[j] = h
-        plus, minus = _flow(np.add(s, e)).y[:, -1], _flow(np.subtract(s, e)).y[:, -1]
-        cols.append((plus - minus) / (2 * h))
-    return np.stack(cols, axis=1)
+def _monodromy(s):
+    """Φ(T) from the variational equations Φ' = J Φ, integrated with the state (scipy).
+
+    J = [[0, 1], [−κ fb'(X), −2ζ]]; fb is continuous, so Φ needs no jump at a switch.
+    (Finite differences of this kinked flow are only good to ~1e-4.)
+    """
+
+    def rhs(tau, y):
+        kappa = 1.0 + sum(a * math.cos(n * W * tau + p) for n, (a, p) in enumerate(KAPPA, 1))
+        slope = kappa if abs(y[0]) > 1.0 else 0.0
+        jac = np.array([[0.0, 1.0], [-slope, -2 * ZETA]])
+        return np.concatenate([_rhs(tau, y[:2]), (jac @ y[2:].reshape(2, 2)).ravel()])
+
+    y0 = np.concatenate([s, np.eye(2).ravel()])
+    sol = solve_ivp(rhs, (0.0, 2 * math.pi / W), y0, "DOP853", rtol=1e-12, atol=1e-13)
+    assert sol.success
+    return sol.y[2:, -1].reshape(2, 2)
 
 
 def _complex(pairs):
@@ -126,12 +135,12 @@ def test_extremes_regime_and_forces_match_dense_samples(reference):
     assert reference["dynamic_factor"] == pytest.approx(force_n / (FM_BAR * K0 * B), rel=1e-4)
 
 
-def test_multipliers_match_finite_differences_and_the_divergence(reference):
+def test_multipliers_match_variational_equations_and_the_divergence(reference):
     mu = _complex(reference["multipliers"])
     assert abs(np.prod(mu) - math.exp(-2 * ZETA * 2 * math.pi / W)) < 1e-9
-    fd = np.linalg.eigvals(_monodromy_fd(np.array(reference["s"])))
+    ref = np.linalg.eigvals(_monodromy(np.array(reference["s"])))
     key = lambda z: (round(abs(z), 6), z.imag)  # noqa: E731
-    np.testing.assert_allclose(sorted(mu, key=key), sorted(fd, key=key), atol=1e-4)
+    np.testing.assert_allclose(sorted(mu, key=key), sorted(ref, key=key), atol=1e-8)
     assert reference["stable"] == bool(np.max(np.abs(mu)) < 1)
 
 
