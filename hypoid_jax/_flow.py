@@ -6,9 +6,13 @@ the real step that crossed the surface; the switch is then located with real sol
 (a second-order Taylor guess followed by a Newton correction), never from the dense
 interpolant, which would cap the accuracy near 1e-10.
 
-The switch time carries no derivative (`stop_gradient`): the fields of both regions agree on
-the surface (the saltation matrix is the identity), so this is exact for derivatives with
-respect to the initial state and to every model parameter.
+By default the switch time carries no derivative (`stop_gradient`), applied to the time
+alone while the state is stepped onto the surface: the fields of both regions agree there
+(the saltation matrix is the identity), so first derivatives with respect to the initial
+state and every model parameter are exact, and they stay well-conditioned at slow switches.
+Second derivatives (the sensitivity of a peak's frequency) depend on the switch time's own
+derivative; `Integrator(differentiate_roots=True)` keeps it (a stop_gradient there makes
+them O(1) wrong), at the price of a 1/X' factor near grazing switches.
 """
 
 import diffrax
@@ -34,6 +38,8 @@ class Integrator(eqx.Module):
         max_steps: step capacity of one segment (static).
         max_segments: capacity of contact segments per call, i.e. switches + 1 (static).
         dtmax: largest step in mesh phase (rad); the grazing-safe cap applies below it.
+        differentiate_roots: differentiate switch and extremum phases (static; needed only
+            for second derivatives).
         solver: the diffrax solver (explicit Runge–Kutta; Dopri8 by default).
     """
 
@@ -42,6 +48,7 @@ class Integrator(eqx.Module):
     max_steps: int = eqx.field(static=True, default=4096)
     max_segments: int = eqx.field(static=True, default=32)
     dtmax: float = 0.25
+    differentiate_roots: bool = eqx.field(static=True, default=False)
     solver: diffrax.AbstractSolver = diffrax.Dopri8(scan_kind="lax")
 
 
@@ -96,15 +103,18 @@ def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
     """Move (t, y) along the orbit, with real solver steps, to a root of a state function.
 
     `residual(y, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each iteration
-    takes the Taylor root nearest to the current phase within [lo, hi] and steps there. The
-    phases carry no derivative: callers use it only where that is exact (at a contact
-    switch the two fields agree; at an extremum of X its phase-derivative vanishes).
+    takes the Taylor root nearest to the current phase within [lo, hi] and steps there.
+    The phase carries no derivative unless `integrator.differentiate_roots`: first derivatives
+    are exact either way (the fields of both regions agree on a switching surface, and X is
+    stationary at an extremum); second derivatives need the root's implicit derivative.
     """
 
     def newton(carry, _):
         t, y = carry
         g, g1, g2 = residual(y, phase_field(t, y, args))
-        t_new = lax.stop_gradient(t + _taylor_root(g, g1, g2, lo - t, hi - t))
+        t_new = t + _taylor_root(g, g1, g2, lo - t, hi - t)
+        if not integrator.differentiate_roots:
+            t_new = lax.stop_gradient(t_new)
         return (t_new, _rk_step(integrator, t, t_new, y, args)), None
 
     (t, y), _ = lax.scan(newton, (t, y), None, length=n_steps)
