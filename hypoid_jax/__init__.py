@@ -19,6 +19,15 @@ from ._analysis import (  # noqa: E402
     measure_orbit,
     physical_measures,
 )
+from ._bifurcation import GRAZING_SURFACE, KIND_NAMES, SpecialPoints  # noqa: E402
+from ._continuation import (  # noqa: E402
+    Branch,
+    Continuation,
+    advance,
+    continue_orbit,
+    init,
+    special_points,
+)
 from ._flow import (  # noqa: E402
     Flow,
     Integrator,
@@ -27,6 +36,9 @@ from ._flow import (  # noqa: E402
     sampled_period,
     segmented_flow,
 )
+from ._frc import FrequencyResponseError, frequency_response, make_continuation  # noqa: E402
+from ._hysteresis import Hysteresis, hysteresis  # noqa: E402
+from ._hysteresis import Jump as HysteresisJump  # noqa: E402
 from ._model import acceleration, backlash, mesh_force  # noqa: E402
 from ._params import (  # noqa: E402
     GearParameters,
@@ -35,6 +47,7 @@ from ._params import (  # noqa: E402
     min_stiffness_ratio,
     reference_gear,
 )
+from ._response import FrequencyResponse  # noqa: E402
 from ._results import RESULTS  # noqa: E402
 from ._shooting import (  # noqa: E402
     Orbit,
@@ -48,3 +61,13 @@ from ._shooting import (  # noqa: E402
 from ._transient import Transient, settle, simulate, static_equilibrium  # noqa: E402
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # plot_frc is imported on first use, so that importing hypoid_jax (and the CLI) does not
+    # import matplotlib.
+    if name == "plot_frc":
+        from .plotting import plot_frc
+
+        return plot_frc
+    raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")

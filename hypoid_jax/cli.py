@@ -288,7 +288,9 @@ def _run_orbit(args) -> int:
     return 0 if ok else 1
 
 
-_COMMANDS = (_add_orbit,)
+from ._cli_frc import add_frc as _add_frc  # noqa: E402  (its options and work: _cli_frc.py)
+
+_COMMANDS = (_add_orbit, _add_frc)
 
 
 if __name__ == "__main__":
