@@ -133,14 +133,18 @@ def _special_in(bracket: int, special) -> tuple[float, float, str] | None:
     return float(w[best]), float(amp[best]), KIND_NAMES[int(kinds[best])]
 
 
-def _end(w, amp, special, inner: int, outer: int) -> tuple[float, float, str]:
-    """The end of a run at point `inner` whose neighbour `outer` is outside the run."""
+def _end(w, amp, special, inner: int, outer: int, outward: int) -> tuple[float, float, str]:
+    """The end of a run at point `inner` whose neighbour `outer` is outside the run;
+    `outward` is the sign of ω̄ − ω̄[inner] beyond this end (0 if the run is one point)."""
     if outer < 0 or outer >= len(w):
         return float(w[inner]), float(amp[inner]), BRANCH_END
     found = _special_in(max(inner, outer), special)
     if found is not None:
         return found
-    return 0.5 * (w[inner] + w[outer]), 0.5 * (amp[inner] + amp[outer]), UNRESOLVED
+    mid = 0.5 * (w[inner] + w[outer])
+    if outward and (mid - w[inner]) * outward < 0:  # ω̄ turns in the bracket: stop at inner
+        return float(w[inner]), float(amp[inner]), UNRESOLVED
+    return mid, 0.5 * (amp[inner] + amp[outer]), UNRESOLVED
 
 
 def _runs(w, stable) -> list[tuple[int, int]]:
@@ -176,12 +180,13 @@ def stable_segments(w, amplitude, stable, special=((), (), (), ())) -> list[_Seg
     w, amplitude = np.asarray(w, float), np.asarray(amplitude, float)
     segments = []
     for i0, i1 in _runs(w, np.asarray(stable, bool)):
-        first = _end(w, amplitude, special, i0, i0 - 1)
-        last = _end(w, amplitude, special, i1, i1 + 1)
+        d = int(np.sign(w[i1] - w[i0]))
+        first = _end(w, amplitude, special, i0, i0 - 1, -d)
+        last = _end(w, amplitude, special, i1, i1 + 1, d)
         ws = [first[0], *w[i0 : i1 + 1], last[0]]
         amps = [first[1], *amplitude[i0 : i1 + 1], last[1]]
         types = [first[2], last[2]]
-        if ws[-1] < ws[0] or (ws[-1] == ws[0] and i1 > i0 and w[i1] < w[i0]):
+        if d < 0 or (d == 0 and ws[-1] < ws[0]):
             ws, amps, types = ws[::-1], amps[::-1], types[::-1]
         order = np.argsort(ws, kind="stable")
         segments.append(_Segment(np.asarray(ws)[order], np.asarray(amps)[order], *types))
