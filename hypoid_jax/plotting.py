@@ -152,12 +152,12 @@ def _draw_jumps(ax, h, scale: float, name: str) -> list:
                 arrowprops={
                     "arrowstyle": "-|>",
                     "color": colour,
-                    "lw": 1.6,
+                    "lw": 1.4,
                     "shrinkA": 0,
                     "shrinkB": 0,
                     "mutation_scale": 14,
                 },
-                zorder=3,
+                zorder=5,  # above the markers, so a head landing on one stays visible
             )
         if landing:
             handles.append(Line2D([], [], color=colour, linewidth=1.6, label=label))
