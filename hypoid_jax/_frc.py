@@ -293,7 +293,7 @@ def frequency_response(
     if not response.ok:
         warnings.warn(
             f"the continuation stopped early: {response.result}; the branch holds"
-            f" {response.n_points} points up to {parameter} = {response.reached:.6g}",
+            f" {response.n_points} points up to {name} = {response.reached:.6g}",
             stacklevel=2,
         )
     if int(special.n) >= special.kind.shape[0]:

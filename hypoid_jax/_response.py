@@ -5,6 +5,7 @@ point that did not converge is never reported as a solution."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -223,16 +224,13 @@ class FrequencyResponse:
             rows.append(row)
         return rows
 
-    @property
+    @functools.cached_property
     def _hysteresis(self) -> Hysteresis:
-        cached = self.__dict__.get("_hysteresis_cache")
-        if cached is None:
-            cached = hysteresis(self.branch, self.special, self.gear, self.bounds)
-            object.__setattr__(self, "_hysteresis_cache", cached)
-        return cached
+        return hysteresis(self.branch, self.special, self.gear, self.bounds)
 
     def hysteresis(self) -> Hysteresis:
-        """Jump frequencies of quasi-static up- and down-sweeps (see hypoid_jax._hysteresis)."""
+        """Jumps of quasi-static up- and down-sweeps over the range and the primary-resonance
+        hysteresis width (the rule: the docstring of hypoid_jax._hysteresis)."""
         return self._hysteresis
 
     # -- text, plots, files ----------------------------------------------------------
