@@ -72,6 +72,18 @@ def params(zeta, Fm, w, stiffness=(), ste=()) -> Params:
     return Params(float(zeta), float(Fm), float(w), _pairs(stiffness), _pairs(ste))
 
 
+def params_of(model) -> Params:
+    """Plain-float :class:`Params` from any object with the fields of hypoid_jax.Model
+    (zeta, Fm, w, stiffness_amp/phase, ste_amp/phase); values only, nothing shared."""
+    return params(
+        float(model.zeta),
+        float(model.Fm),
+        float(model.w),
+        np.stack([np.asarray(model.stiffness_amp), np.asarray(model.stiffness_phase)], -1),
+        np.stack([np.asarray(model.ste_amp), np.asarray(model.ste_phase)], -1),
+    )
+
+
 # -- the vector field in time τ ------------------------------------------------------------
 def fb(x):
     """Backlash function: X − 1 (X > 1), 0 (|X| ≤ 1), X + 1 (X < −1)."""

@@ -82,13 +82,7 @@ def central_difference(f, x, h, *, richardson=True):
 # -- the SciPy bridge -----------------------------------------------------------------------
 def to_ref(model: hj.Model) -> ref.Params:
     """The same parameters as plain floats for scipy_reference."""
-    return ref.params(
-        float(model.zeta),
-        float(model.Fm),
-        float(model.w),
-        np.stack([np.asarray(model.stiffness_amp), np.asarray(model.stiffness_phase)], -1),
-        np.stack([np.asarray(model.ste_amp), np.asarray(model.ste_phase)], -1),
-    )
+    return ref.params_of(model)
 
 
 def reference_model(w) -> hj.Model:
