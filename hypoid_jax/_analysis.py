@@ -2,7 +2,7 @@
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Complex, Float, Int
 
 from ._flow import Flow, Integrator, newton_along_orbit, sample_phases, sampled_period
 from ._model import BACK, SEPARATED, acceleration, mesh_force, region_of
@@ -26,6 +26,9 @@ class Measures(eqx.Module):
         regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
             mean).
+        first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
+            n-period orbit: for n ≥ 2 the lowest subharmonic, which changes sign (relative
+            to a neighbour) where a period-doubled branch passes through its parent.
     """
 
     x_max: Float[Array, ""]
@@ -38,6 +41,7 @@ class Measures(eqx.Module):
     accel_max: Float[Array, ""]
     regime: Int[Array, ""]
     harmonics: Float[Array, " H"]
+    first_bin: Complex[Array, ""]
 
 
 def contact_regime(flow: Flow) -> Int[Array, ""]:
@@ -82,8 +86,8 @@ def measures_from_flow(
     x_max = _extreme(model, integrator, theta, flow.samples, 1.0)
     x_min = _extreme(model, integrator, theta, flow.samples, -1.0)
     force = mesh_force(model, theta, x)
-    spectrum = jnp.abs(jnp.fft.rfft(x)) / x.shape[0]
-    spectrum = spectrum.at[1:].multiply(2.0)
+    coefficients = 2.0 * jnp.fft.rfft(x) / x.shape[0]
+    spectrum = jnp.abs(coefficients).at[0].multiply(0.5)
     return Measures(
         x_max=x_max,
         x_min=x_min,
@@ -95,6 +99,7 @@ def measures_from_flow(
         accel_max=jnp.max(jnp.abs(a)),
         regime=contact_regime(flow),
         harmonics=spectrum[:N_HARMONICS],
+        first_bin=coefficients[1],
     )
 
 

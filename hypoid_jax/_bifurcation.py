@@ -11,6 +11,10 @@ special point):
     grazing          x_min − 1 (onset of contact loss) and x_min + 1 (back-flank impact)
     peak             dA/dη = ∇_u A · t, a local maximum of the amplitude along the branch
                      (only + → − changes count), the resonance peak as a true extremum
+    rejoin           (branches of period 2n only) Re(c · c̄_left), c the lowest subharmonic
+                     coefficient of X and c_left its value at the bracket's left point: it
+                     is |c_left|² > 0 there and changes sign where the branch passes through
+                     its period-n parent (c = 0) onto its own half-period-shifted copy (−c)
 
 The continuation loop refines each bracket along the arclength with the Illinois method
 (modified regula falsi); every trial is a converged orbit on the branch. This module holds
@@ -24,8 +28,10 @@ from jaxtyping import Array, Bool, Complex, Float, Int
 
 from ._analysis import Measures
 
-FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK = range(7)
-N_KINDS = 7
+FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK, REJOIN = (
+    range(8)
+)
+N_KINDS = 8
 KIND_NAMES = (
     "fold",
     "period_doubling",
@@ -34,14 +40,17 @@ KIND_NAMES = (
     "grazing",
     "grazing",
     "peak",
+    "rejoin",
 )
 GRAZING_SURFACE = {GRAZING_LOSS: "contact_loss", GRAZING_BACK: "back_flank"}
 
 
 def test_functions(
-    tangent, multipliers, measures: Measures, amplitude_gradient
-) -> Float[Array, "... 7"]:
-    """All test functions at one point (or a batch), in kind order."""
+    tangent, multipliers, measures: Measures, amplitude_gradient, reference_bin
+) -> Float[Array, "... 8"]:
+    """All test functions at one point (or a batch), in kind order.
+
+    `reference_bin` is the first_bin of the bracket's left point (for REJOIN)."""
     mu1, mu2 = multipliers[..., 0], multipliers[..., 1]
     complex_pair = jnp.abs(jnp.imag(mu1)) > 0
     pd = jnp.real((1 + mu1) * (1 + mu2))
@@ -49,16 +58,21 @@ def test_functions(
     bp = jnp.real((1 - mu1) * (1 - mu2))
     peak = jnp.sum(amplitude_gradient * tangent, axis=-1)
     grazing = [measures.x_min - 1.0, measures.x_min + 1.0]
-    return jnp.stack([tangent[..., 2], pd, ns, bp, *grazing, peak], axis=-1)
+    subharmonic = jnp.real(measures.first_bin * jnp.conj(reference_bin))
+    return jnp.stack([tangent[..., 2], pd, ns, bp, *grazing, peak, subharmonic], axis=-1)
 
 
-def crossings(psi_left, psi_right) -> Bool[Array, " 7"]:
-    """Which test functions change sign between two consecutive points."""
+def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
+    """Which test functions change sign between two consecutive points.
+
+    `period_doubled` (static): the branch has period 2n and may rejoin a period-n parent.
+    """
     change = jnp.sign(psi_left) * jnp.sign(psi_right) < 0
     # A multiplier through +1 at a fold is the fold itself, not a branch point.
     change = change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
     # Amplitude maxima only (dA/dη from + to −), not minima.
-    return change.at[PEAK].set(change[PEAK] & (psi_left[PEAK] > 0))
+    change = change.at[PEAK].set(change[PEAK] & (psi_left[PEAK] > 0))
+    return change.at[REJOIN].set(change[REJOIN] & (psi_left[REJOIN] > 0) & period_doubled)
 
 
 class Illinois(eqx.Module):
@@ -121,7 +135,7 @@ class SpecialPoints(eqx.Module):
 
     Attributes:
         kind: FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK,
-            PEAK (−1 for padding).
+            PEAK, REJOIN (−1 for padding).
         index: the branch point after which it lies (bracket [index − 1, index]).
         u: [X(0), X'(0), λ] of the refined orbit.
         multipliers: its Floquet multipliers.

@@ -29,7 +29,15 @@ from jax import lax
 from jaxtyping import Array, Bool, Complex, Float, Int
 
 from ._analysis import Measures, measures_from_flow
-from ._bifurcation import N_KINDS, Illinois, SpecialPoints, crossings, test_functions
+from ._bifurcation import (
+    BRANCH_POINT,
+    N_KINDS,
+    REJOIN,
+    Illinois,
+    SpecialPoints,
+    crossings,
+    test_functions,
+)
 from ._flow import Integrator, sample_phases, segmented_flow
 from ._params import Model
 from ._results import RESULTS
@@ -213,11 +221,11 @@ class ContinuationState(eqx.Module):
     branch: Branch
 
 
-def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, parameter) -> _Point:
+def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, cont, reference_bin) -> _Point:
     t = tangent(ev.jacobian, t_prev)
     phi = ev.jacobian[:, :2] + jnp.eye(2)
     mu = floquet_multipliers(phi)
-    m = set_parameter(model, parameter, u[2])
+    m = set_parameter(model, cont.parameter, u[2])
     det_error = jnp.abs(jnp.linalg.det(phi) - jnp.exp(-2 * m.zeta * n_periods * m.period))
     return _Point(
         u=u,
@@ -226,8 +234,14 @@ def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, parameter) -> 
         stable=jnp.max(jnp.abs(mu)) < 1.0,
         det_error=det_error,
         measures=ev.measures,
-        psi=test_functions(t, mu, ev.measures, ev.amplitude_gradient),
+        psi=test_functions(t, mu, ev.measures, ev.amplitude_gradient, reference_bin),
     )
+
+
+def _as_base(p: _Point) -> _Point:
+    """A point's test values as the left end of the next bracket: REJOIN becomes |c|², the
+    value relative to itself (the others do not depend on the neighbour)."""
+    return eqx.tree_at(lambda q: q.psi, p, p.psi.at[REJOIN].set(jnp.abs(p.measures.first_bin) ** 2))
 
 
 def _store(branch: Branch, p: _Point, steps, where) -> Branch:
@@ -356,7 +370,9 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     converged = finite & small
     failed = ~converged & (~finite | (state.newton_k >= cont.max_steps))
     iterate = ~converged & ~failed
-    point = _converged_point(model, ev, state.u_iter, base.tangent, n_periods, cont.parameter)
+    point = _converged_point(
+        model, ev, state.u_iter, base.tangent, n_periods, cont, base.measures.first_bin
+    )
 
     in_continue = state.mode == CONTINUE
     first = branch.n == 0
@@ -368,7 +384,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
 
     # -- continuation: store an accepted point, look for sign changes since the base -----
     branch = _store(branch, point, state.newton_k, accept)
-    flags = crossings(base.psi, point.psi) & ~first
+    flags = crossings(base.psi, point.psi, n_periods > 1) & ~first
     grow = jnp.where(state.newton_k <= cont.newton_fast, 1.5, 1.0)
     grow = jnp.where(state.newton_k >= cont.newton_slow, 0.6, grow)
     grow = jnp.where(turn < 0.5 * (1.0 + cont.min_turn), jnp.minimum(grow, 0.7), grow)
@@ -392,7 +408,9 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         last_trial.measures,
         jnp.where(failed, jnp.nan, illinois.precision()),
         last_trial.psi[state.kind],
-        converged & settled,
+        # A rejoin sits on the crossing of two branches, where the corrector may land on
+        # either: it is bracketed, not refined (match it to the parent's doubling point).
+        converged & settled & (state.kind != REJOIN),
         finish_kind,
     )
     branch = eqx.tree_at(lambda b: b.special, branch, special)
@@ -407,7 +425,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
 
     # -- move the base: after an accept with no bracket, or when a bracket is finished -----
     move = (accept & ~start_refine) | (finish_kind & ~jnp.any(pending))
-    new_base = _select(accept, point, right)
+    new_base = _as_base(_select(accept, point, right))
     ds = jnp.where(accept, ds_accept, state.ds)
     ds = jnp.where(reject, 0.5 * state.ds, ds)
 
@@ -421,6 +439,10 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     lo, hi = cont.bounds
     out_of_range = move & ((base.u[2] < lo) | (base.u[2] > hi))
     too_small = reject & (ds < cont.ds_min)
+    # A period-doubled branch ends where it meets its parent again.
+    rejoined = (
+        finish_kind & (n_periods > 1) & ((state.kind == REJOIN) | (state.kind == BRANCH_POINT))
+    )
     start_failed = reject & first
     full = move & (branch.n >= cont.capacity)
     result = RESULTS.where(too_small, RESULTS.step_too_small, branch.result)
@@ -439,7 +461,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         kind=jnp.where(new_bracket, next_kind, state.kind),
         illinois=illinois,
         trial=_select(new_bracket, right, last_trial),
-        done=state.done | out_of_range | too_small | start_failed | full,
+        done=state.done | out_of_range | too_small | start_failed | full | rejoined,
         evaluations=state.evaluations + 1,
         branch=branch,
     )
