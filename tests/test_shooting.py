@@ -165,3 +165,35 @@ def test_scipy_transient_lands_on_the_jax_orbit_with_contact_loss(orbits):
         model, orbit, _ = orbits[name]
         y = ref.transient(to_ref(model), np.asarray(orbit.s) + [0.02, -0.02], 150)
         np.testing.assert_allclose(y, orbit.s, rtol=0, atol=1e-9, err_msg=name)
+
+
+# -- the SciPy baseline's own continuation (it is the benchmark baseline for later work) ----
+def test_scipy_continuation_follows_the_closed_form_linear_branch():
+    p = to_ref(linear_model(0.5, 2.0))
+    start = np.array([float(v) for v in ref.linear_response(p, 0.0)]) + 0.01
+    branch = ref.continuation(p, start, 1.6, ds=0.05, ds_max=0.15)
+    w = np.array([b.w for b in branch])
+    assert len(branch) > 8 and w[-1] > 1.6 and np.all(np.diff(w) > 0)
+    for b in branch:
+        pw = p.with_w(b.w)
+        exact = np.array([float(v) for v in ref.linear_response(pw, 0.0)])
+        np.testing.assert_allclose(b.s, exact, rtol=0, atol=1e-9)
+        x = ref.linear_response(pw, np.linspace(0, pw.period, 20001))[0]
+        assert b.amplitude == pytest.approx(0.5 * (x.max() - x.min()), abs=1e-7)
+        mu = np.linalg.eigvals(expm(np.array([[0.0, 1.0], [-1.0, -0.1]]) * pw.period))
+        np.testing.assert_allclose(np.sort_complex(b.multipliers), np.sort_complex(mu), atol=1e-9)
+        assert b.stable
+
+
+@pytest.mark.slow
+def test_scipy_continuation_turns_at_a_fold_where_a_multiplier_passes_one():
+    """Reference set, the double-sided resonance near ω̄ = 0.8: the branch turns back and
+    the leading real multiplier goes through +1 exactly there."""
+    p = to_ref(reference_model(0.795))
+    branch = ref.continuation(p, [0.6, 2.75], 0.9, ds=0.02, ds_max=0.05, max_points=30)
+    w = np.array([b.w for b in branch])
+    turn = int(np.argmax(w))
+    assert 0 < turn < len(w) - 1  # ω̄ rises, then falls: a fold
+    lead = np.array([b.multipliers[0].real for b in branch])
+    assert lead[turn - 1] < 1 < lead[turn + 1] or lead[turn - 1] > 1 > lead[turn + 1]
+    assert all(abs(b.multipliers[0].imag) < 1e-12 for b in branch[turn - 1 : turn + 2])
