@@ -63,8 +63,7 @@ class Params:
 
 
 def _pairs(spec) -> np.ndarray:
-    arr = np.asarray(spec, dtype=float).reshape(-1, 2) if len(spec) else np.zeros((0, 2))
-    return arr
+    return np.asarray(spec, dtype=float).reshape(-1, 2)
 
 
 def params(zeta, Fm, w, stiffness=(), ste=()) -> Params:
@@ -106,15 +105,6 @@ def _fourier(p: Params, tau):
     exc = p.w**2 * sc
     dexc = 2 * p.w * sc - p.w**2 * ss
     return kappa, dkappa, exc, dexc
-
-
-def kappa(p: Params, tau) -> np.ndarray:
-    """κ(τ) = 1 + Σ a_n cos(n ω̄ τ + φ_n) (vectorised over τ)."""
-    tau = np.asarray(tau, dtype=float)
-    out = np.ones_like(tau)
-    for n, (a, phi) in enumerate(p.stiffness, start=1):
-        out = out + a * np.cos(n * p.w * tau + phi)
-    return out
 
 
 def excitation(p: Params, tau) -> np.ndarray:
@@ -406,7 +396,11 @@ def period_map(
     atol: float = ATOL,
     max_step: float = np.inf,
 ) -> FlowResult:
-    """The state after n forcing periods, τ = 0 → n·2π/ω̄ (optionally Φ and dy/dω̄)."""
+    """The state after n forcing periods, τ = 0 → n·2π/ω̄ (optionally Φ and dy/dω̄).
+
+    See :func:`flow` for the arguments; max_step is only needed for comparisons, the
+    grazing check already catches excursions hidden inside a step.
+    """
     return flow(
         p,
         y0,

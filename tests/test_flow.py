@@ -102,6 +102,25 @@ def test_scipy_reference_steps_do_not_matter(references):
         assert rel_err(free.monodromy, want.monodromy) < 1e-9, name
 
 
+def test_scipy_reference_field_and_samples():
+    """The reference's own field and dense samples against JAX's field and the closed form."""
+    model = reference_model(1.3)
+    p = to_ref(model)
+    rng = np.random.default_rng(1)
+    for tau, x, v in rng.uniform([0, -3, -2], [5, 3, 2], (6, 3)):
+        want = float(hj.acceleration(model, float(model.w) * tau, np.array([x, v])))
+        assert ref.vector_field(tau, np.array([x, v]), p)[1] == pytest.approx(want, abs=1e-13)
+    lin = to_ref(linear_model(1.3))
+    s = [float(v) for v in ref.linear_response(lin, 0.0)]
+    tau = np.linspace(0, lin.period, 17)
+    sampled = ref.flow(lin, s, lin.period, t_eval=tau)
+    x, v = ref.linear_response(lin, tau)
+    np.testing.assert_allclose(sampled.y_eval, np.stack([x, v], -1), rtol=0, atol=1e-9)
+    fine = ref.linear_response(lin, np.linspace(0, lin.period, 200001))[0]
+    assert sampled.x_max == pytest.approx(fine.max(), abs=1e-9)
+    assert sampled.x_min == pytest.approx(fine.min(), abs=1e-9)
+
+
 # -- derivatives ----------------------------------------------------------------------------
 FD_CASES = [c for c in CASES if c[0] in ORBITS or c[0] in ("three_switches", "rattle_11_switches")]
 
