@@ -46,11 +46,6 @@ def max_abs_diff(a, b) -> float:
     return max((_leaf_diff(x, y) for x, y in zip(la, lb, strict=True)), default=0.0)
 
 
-def tree_allclose(a, b, *, atol=0.0) -> bool:
-    """Same structure and every array leaf within atol (exactly equal integers/flags)."""
-    return max_abs_diff(a, b) <= atol
-
-
 def rel_err(a, b) -> float:
     """max|a − b| / max|b| (b the reference)."""
     a, b = np.asarray(a), np.asarray(b)
