@@ -1,0 +1,266 @@
+"""Frequency-response benchmark: the whole reference curve, JAX vs the SciPy continuation.
+
+The curve: the reference set (reference_gear().to_model), ω̄ from 0.2 to 2.0, period-1
+orbits by pseudo-arclength continuation with every special point (folds, period doublings,
+grazing, peaks) detected and refined. Measured in one run:
+
+- JAX: compile time of the jitted continue_orbit + special_points (trace + lower + XLA
+  compile) and, separately, the warm time of the compiled call (best of --reps, each ended
+  by block_until_ready); its point and special-point counts;
+- the SciPy continuation of hypoid_jax.scipy_reference (DOP853 with variational and
+  ω̄-sensitivity equations, plain Newton) over the same range with the same step limits and
+  comparable tolerances (ODE rtol 1e-10, Newton 1e-9): its time and point count (it
+  brackets folds and stability changes between points but refines nothing);
+- the ratio SciPy / JAX warm, and per point;
+- the first call in a fresh process (import, build, compile, run: what a user waits for),
+  without and with JAX's persistent compilation cache (EQX_ON_ERROR=nan, a temporary
+  jax_compilation_cache_dir, jax_persistent_cache_min_compile_time_secs=0): cache off, cache
+  cold (first process fills it), cache warm (a second process reads it).
+
+Nothing is asserted; numbers go to stdout.
+
+    python benchmarks/bench_frc.py [--reps 3] [--no-scipy] [--no-fresh]
+
+Needs SciPy (the optional test dependency).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small dense linalg: 1 thread is faster
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import hypoid_jax as hj  # noqa: E402
+from hypoid_jax._continuation import Continuation, continue_orbit  # noqa: E402
+
+try:
+    from hypoid_jax._continuation import special_points  # noqa: E402
+except ImportError:  # older engine layout
+    from hypoid_jax._bifurcation import special_points  # noqa: E402
+
+W_RANGE = (0.2, 2.0)
+ODE_RTOL, ODE_ATOL, NEWTON_TOL = 1e-10, 1e-12, 1e-9
+DS, DS_MAX, CAPACITY = 0.02, 0.15, 512
+
+
+def settings() -> Continuation:
+    integrator = hj.Integrator(rtol=jnp.asarray(ODE_RTOL), atol=jnp.asarray(ODE_ATOL))
+    return Continuation(
+        bounds=(jnp.asarray(W_RANGE[0]), jnp.asarray(W_RANGE[1])),
+        ds=jnp.asarray(DS),
+        ds_max=jnp.asarray(DS_MAX),
+        capacity=CAPACITY,
+        rtol=jnp.asarray(NEWTON_TOL),
+        atol=jnp.asarray(NEWTON_TOL),
+        integrator=integrator,
+    )
+
+
+def frc(model, s, cont):
+    """The whole curve and its refined special points (the benchmarked function)."""
+    branch = continue_orbit(model, s, 1, cont)
+    return branch, special_points(branch, cont)
+
+
+@eqx.filter_jit
+def start_state(model, integrator):
+    """Land on the stable orbit at the first ω̄ by a transient from rest (200 periods)."""
+    y, _ = hj.settle(model, hj.static_equilibrium(model), 200, 1, integrator)
+    return y
+
+
+def _blocked(tree):
+    return jax.block_until_ready(tree)
+
+
+def measure_jax(reps: int) -> dict:
+    model = hj.reference_gear().to_model(W_RANGE[0])
+    cont = settings()
+    s = _blocked(start_state(model, cont.integrator))
+    t0 = time.perf_counter()
+    compiled = eqx.filter_jit(frc).lower(model, s, cont).compile()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        branch, sp = _blocked(compiled(model, s, cont))
+        times.append(time.perf_counter() - t0)
+    kinds = np.asarray(sp.kind[: int(sp.n)])
+    return dict(
+        compile_s=compile_s,
+        warm_s=min(times),
+        points=int(branch.n),
+        special=int(sp.n),
+        folds=int(np.sum(kinds == 0)),
+        converged=bool(np.all(np.asarray(sp.converged[: int(sp.n)]))),
+        result=str(branch.result),
+        s0=np.asarray(s),
+        fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == 0]),
+    )
+
+
+def measure_scipy(s0) -> dict:
+    from hypoid_jax import scipy_reference as ref
+
+    m = hj.reference_gear().to_model(W_RANGE[0])
+    p = ref.params(
+        float(m.zeta),
+        float(m.Fm),
+        W_RANGE[0],
+        np.stack([np.asarray(m.stiffness_amp), np.asarray(m.stiffness_phase)], -1),
+        np.stack([np.asarray(m.ste_amp), np.asarray(m.ste_phase)], -1),
+    )
+    t0 = time.perf_counter()
+    branch = ref.continuation(
+        p,
+        s0,
+        W_RANGE[1],
+        ds=DS,
+        ds_max=DS_MAX,
+        max_points=CAPACITY,
+        tol=NEWTON_TOL,
+        rtol=ODE_RTOL,
+        atol=ODE_ATOL,
+    )
+    seconds = time.perf_counter() - t0
+    w = np.array([b.w for b in branch])
+    turns = np.nonzero(np.diff(np.sign(np.diff(w))) != 0)[0] + 1  # ω̄ turns: folds bracketed
+    return dict(
+        seconds=seconds,
+        points=len(branch),
+        w_end=float(w[-1]),
+        folds=int(turns.size),
+        fold_w=np.sort(w[turns]),
+        stability_changes=int(np.sum(np.diff([b.stable for b in branch]) != 0)),
+    )
+
+
+# -- a fresh process: import, build, compile and run once ----------------------------------
+_CHILD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import jax
+jax.config.update("jax_enable_x64", True)
+cache = sys.argv[1]
+if cache:
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+sys.path.insert(0, sys.argv[2])
+import bench_frc as b
+import hypoid_jax as hj
+t_import = time.perf_counter() - t0
+model = hj.reference_gear().to_model(b.W_RANGE[0])
+cont = b.settings()
+s = b._blocked(b.start_state(model, cont.integrator))
+t_start = time.perf_counter() - t0 - t_import
+import equinox as eqx
+branch, sp = b._blocked(eqx.filter_jit(b.frc)(model, s, cont))
+t_frc = time.perf_counter() - t0 - t_import - t_start
+print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc,
+                      total_s=time.perf_counter() - t0, points=int(branch.n))))
+"""
+
+
+def fresh_process(cache_dir: str | None) -> dict:
+    env = dict(os.environ, EQX_ON_ERROR="nan")
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, cache_dir or "", os.path.dirname(os.path.abspath(__file__))],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=3, help="warm JAX calls timed (best)")
+    parser.add_argument("--no-scipy", action="store_true", help="skip the SciPy continuation")
+    parser.add_argument("--no-fresh", action="store_true", help="skip the fresh processes")
+    args = parser.parse_args(argv)
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"jax {jax.__version__} on {jax.devices()[0].platform}, {os.cpu_count()} CPU cores,"
+        f" load average {load:.1f}, OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}"
+    )
+    print(
+        f"curve: reference set, ω̄ {W_RANGE[0]} → {W_RANGE[1]}, ds {DS}, ds_max {DS_MAX},"
+        f" ODE rtol {ODE_RTOL:g}, Newton {NEWTON_TOL:g}"
+    )
+    j = measure_jax(args.reps)
+    rows = [
+        ("JAX compile (continue_orbit + special_points)", f"{j['compile_s']:.2f} s", ""),
+        (
+            "JAX warm (whole curve, special points refined)",
+            f"{j['warm_s']:.2f} s",
+            f"{j['points']} points, {j['special']} special points ({j['folds']} folds),"
+            f" all refined: {j['converged']}, {j['result']}",
+        ),
+        ("JAX warm per point", f"{j['warm_s'] / j['points'] * 1e3:.1f} ms", ""),
+    ]
+    if not args.no_scipy:
+        r = measure_scipy(j["s0"])
+        rows += [
+            (
+                "SciPy continuation (no refinement)",
+                f"{r['seconds']:.1f} s",
+                f"{r['points']} points to ω̄ = {r['w_end']:.3f}, {r['folds']} ω̄ turns"
+                f" (folds), {r['stability_changes']} stability changes",
+            ),
+            ("SciPy per point", f"{r['seconds'] / r['points'] * 1e3:.0f} ms", ""),
+            ("ratio SciPy / JAX warm (whole curve)", f"{r['seconds'] / j['warm_s']:.1f}×", ""),
+            (
+                "ratio SciPy / JAX per point",
+                f"{(r['seconds'] / r['points']) / (j['warm_s'] / j['points']):.1f}×",
+                "",
+            ),
+            (
+                "ratio SciPy / (JAX compile + warm)",
+                f"{r['seconds'] / (j['compile_s'] + j['warm_s']):.1f}×",
+                "",
+            ),
+        ]
+        if r["folds"] == j["folds"]:
+            gap = np.max(np.abs(r["fold_w"] - j["fold_w"]))
+            rows.append(("SciPy fold brackets vs JAX refined folds", f"{gap:.1e}", "max |Δω̄|"))
+    if not args.no_fresh:
+        with tempfile.TemporaryDirectory() as cache:
+            off = fresh_process(None)
+            cold = fresh_process(cache)
+            warm = fresh_process(cache)
+        for name, f in (("cache off", off), ("cache cold", cold), ("cache warm", warm)):
+            rows.append(
+                (
+                    f"fresh process, {name}: first curve",
+                    f"{f['frc_s']:.2f} s",
+                    f"import {f['import_s']:.1f} s, start orbit {f['start_s']:.2f} s,"
+                    f" total {f['total_s']:.1f} s",
+                )
+            )
+    width = max(len(a) for a, _, _ in rows)
+    print()
+    print(f"{'measurement':<{width}}  {'value':>10}  notes")
+    print("-" * (width + 40))
+    for a, b, c in rows:
+        print(f"{a:<{width}}  {b:>10}  {c}")
+
+
+if __name__ == "__main__":
+    main()
