@@ -91,6 +91,21 @@ def _rows(tree, n: int):
     return jax.tree.map(lambda a: _np(a)[:n], tree)
 
 
+def _json_ready(x):
+    """Plain JSON values: NumPy scalars to Python ones, non-finite floats to None."""
+    if isinstance(x, dict):
+        return {k: _json_ready(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, bool | np.bool_):
+        return bool(x)
+    if isinstance(x, int | np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        return _finite_or_none(x)
+    return x
+
+
 def _finite_or_none(x):
     x = float(x)
     return x if math.isfinite(x) else None
@@ -209,20 +224,9 @@ class FrequencyResponse:
             import pandas as pd
 
             return pd.DataFrame({key: cols[key] for key in keys})
-        rows = []
-        for i in range(int(self.special.n)):
-            row = {}
-            for key in keys:
-                v = cols[key][i]
-                if isinstance(v, np.bool_ | bool):
-                    v = bool(v)
-                elif isinstance(v, np.integer):
-                    v = int(v)
-                elif isinstance(v, np.floating | float):
-                    v = _finite_or_none(v)
-                row[key] = v
-            rows.append(row)
-        return rows
+        return [
+            {key: _json_ready(cols[key][i]) for key in keys} for i in range(int(self.special.n))
+        ]
 
     @functools.cached_property
     def _hysteresis(self) -> Hysteresis:
@@ -301,24 +305,27 @@ class FrequencyResponse:
         def jump(j):
             return dict(j._asdict())
 
-        return {
-            "parameter": self.parameter,
-            "n_periods": self.branch.n_periods,
-            "range": [lo, hi],
-            "result": self.result,
-            "points": self.n_points,
-            "special_points": self.special_points_table(),
-            "hysteresis": {
-                "jump_up": [jump(j) for j in h.jump_up],
-                "jump_down": [jump(j) for j in h.jump_down],
-                "width": h.width,
-                "band": list(h.band) if h.band else None,
-                "width_rpm": h.width_rpm,
-                "primary": list(h.primary) if h.primary else None,
-                "off_branch_up": [list(iv) for iv in h.off_branch_up],
-                "off_branch_down": [list(iv) for iv in h.off_branch_down],
-            },
-        }
+        return _json_ready(
+            {
+                "parameter": self.parameter,
+                "n_periods": self.branch.n_periods,
+                "range": [lo, hi],
+                "result": self.result,
+                "points": self.n_points,
+                "special_points": self.special_points_table(),
+                "hysteresis": {
+                    "jump_up": [jump(j) for j in h.jump_up],
+                    "jump_down": [jump(j) for j in h.jump_down],
+                    "width": h.width,
+                    "band": list(h.band) if h.band else None,
+                    "width_rpm": h.width_rpm,
+                    "primary": list(h.primary) if h.primary else None,
+                    "bands": [list(iv) for iv in h.bands],
+                    "off_branch_up": [list(iv) for iv in h.off_branch_up],
+                    "off_branch_down": [list(iv) for iv in h.off_branch_down],
+                },
+            }
+        )
 
     def save(self, directory: str | os.PathLike) -> dict[str, Path]:
         """Write branch.csv, special_points.json and frc.png into `directory` (created).

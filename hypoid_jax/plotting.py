@@ -164,6 +164,28 @@ def _draw_jumps(ax, h, scale: float, name: str) -> list:
     return handles
 
 
+def _draw_off_branch(ax, h, n_periods: int) -> list:
+    """Grey where neither sweep has a stable orbit of the branch; a bar along the bottom in
+    the sweep's colour wherever one sweep is off the branch (e.g. on a period-2 orbit)."""
+    handles = []
+    gaps = _overlap(h.off_branch_up, h.off_branch_down)
+    for a, b in gaps:
+        ax.axvspan(a, b, color="0.5", alpha=0.12, linewidth=0, zorder=0)
+    if gaps:
+        label = f"no stable period-{n_periods} orbit on the branch"
+        handles.append(Patch(color="0.5", alpha=0.25, label=label))
+    for intervals, colour, (y0, y1), name in (
+        (h.off_branch_up, _UP_COLOUR, (0.0, 0.015), "up"),
+        (h.off_branch_down, _DOWN_COLOUR, (0.015, 0.03), "down"),
+    ):
+        for a, b in intervals:
+            ax.axvspan(a, b, ymin=y0, ymax=y1, color=colour, alpha=0.8, linewidth=0)
+        if intervals:
+            label = f"{name}-sweep off the branch (period-{2 * n_periods}, ...)"
+            handles.append(Patch(color=colour, alpha=0.8, label=label))
+    return handles
+
+
 def _overlap(a, b):
     """Intersections of two lists of intervals."""
     out = []
@@ -205,12 +227,7 @@ def plot_frc(response, ax=None, y: str = "amplitude"):
     scale = _y_scale(response, y)
     if scale is not None:
         handles += _draw_jumps(ax, h, scale, "ω̄" if p == "w" else p)
-    gaps = _overlap(h.off_branch_up, h.off_branch_down)
-    for a, b in gaps:
-        ax.axvspan(a, b, color="0.5", alpha=0.12, linewidth=0, zorder=0)
-    if gaps:
-        label = f"no stable period-{response.branch.n_periods} orbit on the branch"
-        handles.append(Patch(color="0.5", alpha=0.25, label=label))
+    handles += _draw_off_branch(ax, h, response.branch.n_periods)
 
     lo, hi = response.bounds
     pad = 0.01 * (hi - lo)

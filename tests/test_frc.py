@@ -330,7 +330,43 @@ def test_hysteresis_rule_on_a_hand_made_curve():
     assert h.off_branch_up == [(1.7, 1.8)] and h.off_branch_down == [(1.7, 1.8)]
     assert h.primary == (0.5, 1.5)
     assert h.band == (1.0, 1.5) and h.width == pytest.approx(0.5)
+    assert h.bands == [(1.0, 1.5)]  # both sweeps off the branch on (1.7, 1.8): agree
     assert h.width_rpm == pytest.approx(500.0)
+
+
+def test_hysteresis_leaves_the_branch_at_a_period_doubling():
+    """A period-2 bubble below a coexisting large resonance: at the doubling the up-sweep
+    follows the period-2 orbit (off the branch), not the large orbit; it rejoins at the
+    reverse doubling and reaches the resonance only at the bubble-top fold."""
+    s0 = np.linspace(0.2, 0.48, 8)  # stable, small
+    s1 = np.linspace(0.52, 0.58, 3)  # unstable: inside the period-2 bubble
+    s2 = np.linspace(0.62, 0.68, 3)  # stable, bubble top
+    s3 = np.linspace(0.66, 0.47, 6)  # unstable, back to the lower fold of the resonance
+    s4 = np.linspace(0.47, 1.0, 10)  # stable resonance
+    w = np.concatenate([s0, s1, s2, s3, s4])
+    amp = np.concatenate(
+        [0.2 + (s0 - 0.2), 0.5 * s1, 0.5 + (s2 - 0.6), 2 - (s3 - 0.45), 1.5 + 2 * (s4 - 0.45)]
+    )
+    stable = np.concatenate([np.ones(8), np.zeros(3), np.ones(3), np.zeros(6), np.ones(10)]).astype(
+        bool
+    )
+    special = (
+        np.array([PERIOD_DOUBLING, PERIOD_DOUBLING, FOLD, FOLD]),
+        np.array([8, 11, 14, 20]),
+        np.array([0.5, 0.6, 0.7, 0.45]),
+        np.array([0.5, 0.5, 0.6, 1.5]),
+    )
+    h = hysteresis_from_arrays(w, amp, stable, special)
+    assert [(j.w, j.type, j.amplitude_to) for j in h.jump_up[:1]] == [
+        (0.5, "period_doubling", None)
+    ]
+    assert h.off_branch_up == [(0.5, 0.6)]
+    assert [(j.w, j.type) for j in h.jump_up[1:]] == [(0.7, "fold")]
+    assert h.jump_up[1].amplitude_to == pytest.approx(1.5 + 2 * (0.7 - 0.45))
+    assert [(j.w, j.type) for j in h.jump_down] == [(0.45, "fold")]
+    assert h.jump_down[0].amplitude_to == pytest.approx(0.2 + (0.45 - 0.2))
+    assert h.off_branch_down == []
+    assert h.band == (0.45, 0.7) and h.bands == [(0.45, 0.7)]
 
 
 def test_hysteresis_without_special_points_uses_bracket_midpoints():
@@ -412,6 +448,22 @@ def test_reference_curve_special_points():
     assert r.ok and all(row["converged"] for row in table)
     np.testing.assert_allclose(folds, [0.4014, 0.4412, 0.5251, 0.5935, 0.6406, 0.8025], atol=2e-4)
     np.testing.assert_allclose(pds, [0.5307, 0.6142, 1.1790, 1.8033], atol=2e-4)
+    # Long transient sweeps (hypoid_jax._sweep, step 0.0025) jump at the same frequencies.
     h = r.hysteresis()
-    assert h.band == pytest.approx((0.5935, 0.8025), abs=2e-4)
+    up = [(round(j.w, 4), j.type, j.amplitude_to is None) for j in h.jump_up]
+    assert up == [
+        (0.4412, "fold", False),
+        (0.5307, "period_doubling", True),
+        (0.6406, "fold", False),
+        (0.8025, "fold", False),
+        (1.179, "period_doubling", True),
+    ]
+    down = [(round(j.w, 4), j.type) for j in h.jump_down]
+    assert down == [
+        (1.8033, "period_doubling"),
+        (0.5935, "fold"),
+        (0.5251, "fold"),
+        (0.4014, "fold"),
+    ]
+    assert h.band == pytest.approx((0.5251, 0.8025), abs=2e-4)
     assert dataclasses.asdict(h)  # a plain dataclass
