@@ -95,6 +95,8 @@ def _draw_branch(ax, df, sp, p: str, y: str) -> list:
     kinds, index = sp["type"], sp["branch_index"]
 
     def special_at(i):  # where stability changes inside bracket [i - 1, i]
+        if y not in sp:
+            return None
         hits = [j for j in range(len(kinds)) if index[j] == i and kinds[j] in _PRIORITY]
         if not hits:
             return None
@@ -112,6 +114,8 @@ def _draw_branch(ax, df, sp, p: str, y: str) -> list:
 
 def _draw_special(ax, sp, p: str, y: str) -> list:
     """Special points, one marker style per type (open: not converged); legend handles."""
+    if y not in sp:  # a per-point diagnostic (det_error, newton_steps): no special points
+        return []
     order = list(STYLE)
     keys = [surface or kind for kind, surface in zip(sp["type"], sp["surface"], strict=True)]
     handles, shown = [], set()

@@ -432,6 +432,7 @@ def test_plot_and_summary(response):
     assert {"stable", "unstable", "period doubling"} <= set(labels)
     assert ax.get_ylabel() == "DTE peak-to-peak (µm)"
     assert any(child.get_xlabel() == "pinion speed (rpm)" for child in ax.child_axes)
+    hj.plot_frc(response, ax=Figure().add_subplot(), y="det_error")  # no special-point column
     with pytest.raises(ValueError, match="numeric column"):
         hj.plot_frc(response, ax=Figure().add_subplot(), y="regime")
     text = response.summary()
