@@ -107,7 +107,7 @@ def measure_jax(reps: int) -> dict:
         special=int(sp.n),
         folds=int(np.sum(kinds == 0)),
         converged=bool(np.all(np.asarray(sp.converged[: int(sp.n)]))),
-        result=str(branch.result),
+        result="successful" if branch.result == hj.RESULTS.successful else str(branch.result),
         s0=np.asarray(s),
         fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == 0]),
     )

@@ -94,7 +94,7 @@ def test_sweep_of_the_linear_model_is_the_closed_form():
     """Up then down over the primary resonance: the linear system has one attractor, so
     both sweeps record the closed-form orbit at every ω̄ (no hysteresis, no jumps)."""
     ws = np.linspace(0.6, 1.4, N_W)
-    up, down = sweep(_model(), ws, direction="both", n_transient=150, **SETTINGS)
+    up, down = sweep(_model(), ws, direction="both", n_transient=100, **SETTINGS)
     assert up.direction == "up" and down.direction == "down"
     np.testing.assert_array_equal(np.asarray(up.ws), ws)
     np.testing.assert_array_equal(np.asarray(down.ws), ws[::-1])
