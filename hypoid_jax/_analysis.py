@@ -43,6 +43,17 @@ class Measures(eqx.Module):
     harmonics: Float[Array, " H"]
     first_bin: Complex[Array, ""]
 
+    @classmethod
+    def placeholder(cls) -> "Measures":
+        """All-NaN measures (regime −1): padding for fixed-capacity buffers."""
+        nan = jnp.full((), jnp.nan)
+        return cls(
+            *(nan,) * 8,
+            regime=jnp.full((), -1),
+            harmonics=jnp.full(N_HARMONICS, jnp.nan),
+            first_bin=jnp.full((), jnp.nan, dtype=complex),
+        )
+
 
 def contact_regime(flow: Flow) -> Int[Array, ""]:
     """Worst contact regime visited by a flow (initial region and every switch)."""

@@ -157,16 +157,13 @@ class SpecialPoints(eqx.Module):
     n: Int[Array, ""]
 
     @classmethod
-    def empty(cls, capacity: int, measures_like: Measures) -> "SpecialPoints":
+    def empty(cls, capacity: int, padding: Measures) -> "SpecialPoints":
         return cls(
             kind=jnp.full(capacity, -1),
             index=jnp.full(capacity, -1),
             u=jnp.full((capacity, 3), jnp.nan),
             multipliers=jnp.full((capacity, 2), jnp.nan, dtype=complex),
-            measures=jax.tree.map(
-                lambda a: jnp.full((capacity,) + a.shape, jnp.nan).astype(a.dtype),
-                measures_like,
-            ),
+            measures=jax.tree.map(lambda a: jnp.broadcast_to(a, (capacity,) + a.shape), padding),
             precision=jnp.full(capacity, jnp.nan),
             test_value=jnp.full(capacity, jnp.nan),
             converged=jnp.zeros(capacity, bool),

@@ -310,8 +310,7 @@ def init(
     else:
         e_lam = jnp.asarray(tangent0, dtype=float)
         e_lam = e_lam / jnp.linalg.norm(e_lam)
-    measures = jax.eval_shape(lambda: evaluate(model, u0, n_periods, cont).measures)
-    measures = jax.tree.map(lambda a: jnp.full(a.shape, jnp.nan).astype(a.dtype), measures)
+    measures = Measures.placeholder()
     c = cont.capacity
     placeholder = _Point(
         u=u0,
@@ -329,7 +328,7 @@ def init(
         stable=jnp.zeros(c, bool),
         det_error=jnp.full(c, jnp.nan),
         newton_steps=jnp.zeros(c, int),
-        measures=jax.tree.map(lambda a: jnp.full((c,) + a.shape, a).astype(a.dtype), measures),
+        measures=jax.tree.map(lambda a: jnp.broadcast_to(a, (c,) + a.shape), measures),
         special=SpecialPoints.empty(cont.special_capacity, measures),
         n=jnp.zeros((), int),
         result=RESULTS.successful,

@@ -37,6 +37,7 @@ from ._continuation import (
     set_parameter,
     special_points,
 )
+from ._linear import linear_state
 from ._params import GearParameters, Model
 from ._response import FrequencyResponse
 from ._results import RESULTS
@@ -230,7 +231,8 @@ def frequency_response(
         continuation: a Continuation or a dict of its fields (ds, ds_min, ds_max,
             capacity, ...); the range and parameter come from the other arguments.
         n_periods: look for orbits of period n_periods · T.
-        start: None (a transient from rest of 200 forcing periods, then Newton), or a guess
+        start: None (the closed-form linear steady state, corrected by Newton; if that
+            fails, a transient from rest of 200 forcing periods, then Newton), or a guess
             [X, X'] of the orbit's state at mesh phase 0 at w_min (or an Orbit, whose .s is
             used), corrected by Newton.
         progress: show a progress bar (the fraction of the range reached, and the points).
@@ -264,7 +266,8 @@ def frequency_response(
     state = None
     if checkpoint is not None and Path(checkpoint).exists():
         state = _load(checkpoint, _state_shape(model, cont, n_periods), fingerprint)
-    if state is None:
+
+    def start_from_orbit():
         orbit = _find_orbit(model, None if guess is None else jnp.asarray(guess), n_periods)
         if orbit.result != RESULTS.successful:
             raise FrequencyResponseError(
@@ -272,10 +275,22 @@ def frequency_response(
                 f" (period {n_periods}): {RESULTS[orbit.result]}; try another w_min, a start"
                 " guess, or another n_periods"
             )
-        with _quiet_padding():
-            state = _normalised(_init(model, orbit.s, n_periods, cont))
+        return _normalised(_init(model, orbit.s, n_periods, cont))
 
     steps = jnp.asarray(np.int64(chunk))
+    if state is None and guess is None and n_periods == 1:
+        # Start from the closed-form linear steady state: the loop's first evaluations
+        # correct it by Newton at fixed ω̄, so no transient has to be compiled. The first
+        # chunk is long enough to settle that start; only if it fails does the transient
+        # (find_orbit) run, and no checkpoint ever holds an unsettled start.
+        state = _normalised(_init(model, linear_state(model), n_periods, cont))
+        first = jnp.maximum(steps, jnp.asarray(cont.max_steps) + 1)
+        state = _advance(state, cont, first)
+        if int(state.branch.n) == 0:
+            state = start_from_orbit()
+    elif state is None:
+        state = start_from_orbit()
+
     name = "ω̄" if parameter == "w" else parameter
     bar = _Progress(float(w_min), float(w_max), name, enabled=progress)
     try:
