@@ -58,6 +58,10 @@ from ._shooting import (  # noqa: E402
     orbit_at,
     shoot,
 )
+from ._study import Study  # noqa: E402
+from ._study_params import StudyError  # noqa: E402
+from ._study_result import StudyResult, load_study  # noqa: E402
+from ._study_run import run_study  # noqa: E402
 from ._transient import Transient, settle, simulate, static_equilibrium  # noqa: E402
 
 __version__ = "0.1.0"
