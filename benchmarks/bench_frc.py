@@ -91,18 +91,21 @@ def measure_jax(reps: int) -> dict:
     model = hj.reference_gear().to_model(W_RANGE[0])
     cont = settings()
     s = _blocked(start_state(model, cont.integrator))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     compiled = eqx.filter_jit(frc).lower(model, s, cont).compile()
-    compile_s = time.perf_counter() - t0
-    times = []
+    compile_s, compile_cpu = time.perf_counter() - t0, time.process_time() - c0
+    times, cpus = [], []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         branch, sp = _blocked(compiled(model, s, cont))
         times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     kinds = np.asarray(sp.kind[: int(sp.n)])
     return dict(
         compile_s=compile_s,
+        compile_cpu=compile_cpu,
         warm_s=min(times),
+        warm_cpu=min(cpus),
         points=int(branch.n),
         special=int(sp.n),
         folds=int(np.sum(kinds == 0)),
@@ -124,7 +127,7 @@ def measure_scipy(s0) -> dict:
         np.stack([np.asarray(m.stiffness_amp), np.asarray(m.stiffness_phase)], -1),
         np.stack([np.asarray(m.ste_amp), np.asarray(m.ste_phase)], -1),
     )
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     branch = ref.continuation(
         p,
         s0,
@@ -136,11 +139,12 @@ def measure_scipy(s0) -> dict:
         rtol=ODE_RTOL,
         atol=ODE_ATOL,
     )
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     w = np.array([b.w for b in branch])
     turns = np.nonzero(np.diff(np.sign(np.diff(w))) != 0)[0] + 1  # ω̄ turns: folds bracketed
     return dict(
         seconds=seconds,
+        cpu=cpu,
         points=len(branch),
         w_end=float(w[-1]),
         folds=int(turns.size),
@@ -152,7 +156,7 @@ def measure_scipy(s0) -> dict:
 # -- a fresh process: import, build, compile and run once ----------------------------------
 _CHILD = r"""
 import json, sys, time
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 import jax
 jax.config.update("jax_enable_x64", True)
 cache = sys.argv[1]
@@ -169,10 +173,12 @@ cont = b.settings()
 s = b._blocked(b.start_state(model, cont.integrator))
 t_start = time.perf_counter() - t0 - t_import
 import equinox as eqx
+t1, c1 = time.perf_counter(), time.process_time()
 branch, sp = b._blocked(eqx.filter_jit(b.frc)(model, s, cont))
-t_frc = time.perf_counter() - t0 - t_import - t_start
-print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc,
-                      total_s=time.perf_counter() - t0, points=int(branch.n))))
+t_frc, c_frc = time.perf_counter() - t1, time.process_time() - c1
+print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc, frc_cpu=c_frc,
+                      total_s=time.perf_counter() - t0, total_cpu=time.process_time() - c0,
+                      points=int(branch.n))))
 """
 
 
@@ -206,12 +212,16 @@ def main(argv=None):
     )
     j = measure_jax(args.reps)
     rows = [
-        ("JAX compile (continue_orbit + special_points)", f"{j['compile_s']:.2f} s", ""),
+        (
+            "JAX compile (continue_orbit + special_points)",
+            f"{j['compile_s']:.2f} s",
+            f"CPU {j['compile_cpu']:.2f} s",
+        ),
         (
             "JAX warm (whole curve, special points refined)",
             f"{j['warm_s']:.2f} s",
-            f"{j['points']} points, {j['special']} special points ({j['folds']} folds),"
-            f" all refined: {j['converged']}, {j['result']}",
+            f"CPU {j['warm_cpu']:.2f} s; {j['points']} points, {j['special']} special points"
+            f" ({j['folds']} folds), all refined: {j['converged']}, {j['result']}",
         ),
         ("JAX warm per point", f"{j['warm_s'] / j['points'] * 1e3:.1f} ms", ""),
     ]
@@ -221,11 +231,16 @@ def main(argv=None):
             (
                 "SciPy continuation (no refinement)",
                 f"{r['seconds']:.1f} s",
-                f"{r['points']} points to ω̄ = {r['w_end']:.3f}, {r['folds']} ω̄ turns"
+                f"CPU {r['cpu']:.1f} s; {r['points']} points to ω̄ = {r['w_end']:.3f},"
+                f" {r['folds']} ω̄ turns"
                 f" (folds), {r['stability_changes']} stability changes",
             ),
             ("SciPy per point", f"{r['seconds'] / r['points'] * 1e3:.0f} ms", ""),
-            ("ratio SciPy / JAX warm (whole curve)", f"{r['seconds'] / j['warm_s']:.1f}×", ""),
+            (
+                "ratio SciPy / JAX warm (whole curve)",
+                f"{r['seconds'] / j['warm_s']:.1f}×",
+                f"CPU {r['cpu'] / j['warm_cpu']:.1f}×",
+            ),
             (
                 "ratio SciPy / JAX per point",
                 f"{(r['seconds'] / r['points']) / (j['warm_s'] / j['points']):.1f}×",
@@ -250,8 +265,9 @@ def main(argv=None):
                 (
                     f"fresh process, {name}: first curve",
                     f"{f['frc_s']:.2f} s",
-                    f"import {f['import_s']:.1f} s, start orbit {f['start_s']:.2f} s,"
-                    f" total {f['total_s']:.1f} s",
+                    f"CPU {f['frc_cpu']:.2f} s; import {f['import_s']:.1f} s, start orbit"
+                    f" {f['start_s']:.2f} s, whole process {f['total_s']:.1f} s"
+                    f" (CPU {f['total_cpu']:.1f} s)",
                 )
             )
     width = max(len(a) for a, _, _ in rows)
