@@ -289,9 +289,10 @@ def _run_orbit(args) -> int:
 
 
 from ._cli_frc import add_frc as _add_frc  # noqa: E402  (its options and work: _cli_frc.py)
+from ._cli_sensitivity import add_sensitivity as _add_sensitivity  # noqa: E402
 from ._cli_study import add_study as _add_study  # noqa: E402  (options and work: _cli_study.py)
 
-_COMMANDS = (_add_orbit, _add_frc, _add_study)
+_COMMANDS = (_add_orbit, _add_frc, _add_sensitivity, _add_study)
 
 
 if __name__ == "__main__":
