@@ -28,6 +28,15 @@ from ._continuation import (  # noqa: E402
     init,
     special_points,
 )
+from ._design import (  # noqa: E402
+    DesignSensitivity,
+    FoldGradient,
+    SensitivityError,
+    design_sensitivities,
+    design_sensitivity,
+    fold_gradients,
+    select_peak,
+)
 from ._flow import (  # noqa: E402
     Flow,
     Integrator,
@@ -39,7 +48,14 @@ from ._flow import (  # noqa: E402
 from ._frc import FrequencyResponseError, frequency_response, make_continuation  # noqa: E402
 from ._hysteresis import Hysteresis, hysteresis  # noqa: E402
 from ._hysteresis import Jump as HysteresisJump  # noqa: E402
+from ._minimize_peak import PeakDesign, minimize_peak  # noqa: E402
 from ._model import acceleration, backlash, mesh_force  # noqa: E402
+from ._named_parameters import (  # noqa: E402
+    named_gradient,
+    named_values,
+    parameter_names,
+    with_named,
+)
 from ._params import (  # noqa: E402
     GearParameters,
     Model,
