@@ -16,7 +16,10 @@ linear regime). Measured in one run, each on the same machine:
 - the SciPy continuation (hypoid_jax.scipy_reference.continuation: plain DOP853 with
   variational equations, no special-point refinement) on --scipy sets, extrapolated.
 
-Extrapolated numbers are labelled as such. Nothing is asserted; a table goes to stdout and
+"CPU s/set" is the CPU time of the processes that computed (the workers' own for the study
+runs: it leaves out spawning and loading, which the wall time includes); on an idle machine
+the 2-worker wall time approaches sets × CPU s/set / 2. Extrapolated numbers are labelled
+as such. Nothing is asserted; a table goes to stdout and
 --json FILE writes the numbers. The machine's load average is printed with the results:
 on a shared 2-core machine the timings move with what else runs.
 
@@ -34,6 +37,10 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("EQX_ON_ERROR", "nan")
+# This process (the 1-core and one-by-one runs) uses one XLA thread, as the workers do.
+os.environ.setdefault(
+    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+)
 
 import jax  # noqa: E402
 
@@ -78,10 +85,14 @@ def run(study, workers, chunk, root, cache_dir=None):
             else:
                 os.environ[k] = v
     failed = int((~result.summary["ok"].astype(bool)).sum())
-    return seconds, failed
+    cpu = sum(
+        json.loads(p.read_text())["cpu_seconds"] for p in result.directory.glob("chunks/c*.json")
+    )
+    return seconds, failed, cpu
 
 
-def scipy_curve(gear, w_min, w_max):
+def scipy_curve(gear, s0, w_min, w_max):
+    """The SciPy continuation from the orbit s0 at w_min (its start is not timed here)."""
     from hypoid_jax import scipy_reference as ref
 
     m = gear.to_model(w_min)
@@ -92,8 +103,9 @@ def scipy_curve(gear, w_min, w_max):
         np.stack([np.asarray(m.stiffness_amp), np.asarray(m.stiffness_phase)], -1),
         np.stack([np.asarray(m.ste_amp), np.asarray(m.ste_phase)], -1),
     )
-    s0 = np.asarray(hj.find_orbit(m).s)
-    return ref.continuation(p, s0, w_max, ds=0.02, ds_max=0.15, rtol=1e-10, atol=1e-12)
+    return ref.continuation(
+        p, s0, w_max, ds=0.02, ds_max=0.15, max_points=1024, tol=1e-9, rtol=1e-10, atol=1e-12
+    )
 
 
 def main():
@@ -105,46 +117,87 @@ def main():
     ap.add_argument("--one-by-one", type=int, default=4, metavar="N")
     ap.add_argument("--scipy", type=int, default=1, metavar="N")
     ap.add_argument("--no-one-core", action="store_true")
+    ap.add_argument(
+        "--continuation",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="Continuation settings for every run (e.g. refine_tol=1e-6)",
+    )
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args()
+    settings = {}
+    for item in args.continuation:
+        key, _, value = item.partition("=")
+        settings[key] = int(value) if value.isdigit() else float(value)
+    kw = dict(w_min=args.w_min, w_max=args.w_max, continuation=settings or None)
     root = tempfile.mkdtemp(prefix="bench_study_")
     cache = tempfile.mkdtemp(prefix="bench_study_cache_")
-    rows, record = [], {"w_range": [args.w_min, args.w_max], "chunk_size": args.chunk_size}
+    record = {
+        "w_range": [args.w_min, args.w_max],
+        "chunk_size": args.chunk_size,
+        "continuation": settings,
+    }
+
+    class Rows(list):
+        def append(self, row):  # print each result as soon as it is measured
+            super().append(row)
+            name, n, t, f, cpu = row
+            print(
+                f"{name:<58} {n:>5} {t:8.1f} {n / t:8.3f} {t / n:7.2f} {cpu / n:9.2f} {f:>6}",
+                flush=True,
+            )
+
+    rows = Rows()
+    print(
+        f"{'run':<58} {'sets':>5} {'s':>8} {'sets/s':>8} {'s/set':>7}"
+        f" {'CPU s/set':>9} {'failed':>6}"
+    )
+
+    def here(fn):
+        c0 = time.process_time()
+        t, _ = timed(fn)
+        return t, time.process_time() - c0
+
     try:
         for k, n in enumerate(sorted(args.sets)):
-            study = hj.Study(grid(n), w_min=args.w_min, w_max=args.w_max)
+            study = hj.Study(grid(n), **kw)
             if k == 0:
-                t, f = run(study, 2, args.chunk_size, root, cache)
-                rows.append((f"{n} sets, 2 workers, cold (compiles)", n, t, f))
-            t, f = run(study, 2, args.chunk_size, root, cache)
-            rows.append((f"{n} sets, 2 workers, warm cache", n, t, f))
+                t, f, cpu = run(study, 2, args.chunk_size, root, cache)
+                rows.append((f"{n} sets, 2 workers, cold (compiles)", n, t, f, cpu))
+            t, f, cpu = run(study, 2, args.chunk_size, root, cache)
+            rows.append((f"{n} sets, 2 workers, warm cache", n, t, f, cpu))
             if k == 0 and not args.no_one_core:
-                run(hj.Study(grid(4), w_min=args.w_min, w_max=args.w_max), 1, args.chunk_size, root)
-                t, f = run(study, 1, args.chunk_size, root)
-                rows.append((f"{n} sets, 1 core in-process, compiled", n, t, f))
-        study = hj.Study(grid(min(args.sets)), w_min=args.w_min, w_max=args.w_max)
+                run(hj.Study(grid(4), **kw), 1, args.chunk_size, root)
+                t, f, cpu = run(study, 1, args.chunk_size, root)
+                rows.append((f"{n} sets, 1 core in-process, compiled", n, t, f, cpu))
+        study = hj.Study(grid(min(args.sets)), **kw)
         if args.one_by_one:
             gears = study.systems[: args.one_by_one]
 
             def one(g):
-                return hj.frequency_response(g, args.w_min, args.w_max, progress=False)
+                return hj.frequency_response(
+                    g, args.w_min, args.w_max, continuation=settings or None, progress=False
+                )
 
             one(gears[0])  # compile
-            t, _ = timed(lambda: [one(g) for g in gears])
-            rows.append(
-                (
-                    f"one by one, frequency_response, 1 core ({len(gears)} sets, extrapolated)",
-                    len(gears),
-                    t,
-                    0,
-                )
-            )
+            t, cpu = here(lambda: [one(g) for g in gears])
+            name = f"one by one, frequency_response, 1 core ({len(gears)} sets, extrap.)"
+            rows.append((name, len(gears), t, 0, cpu))
         if args.scipy:
+            import equinox as eqx
+
             gears = study.systems[: args.scipy]
-            t, _ = timed(lambda: [scipy_curve(g, args.w_min, args.w_max) for g in gears])
-            rows.append(
-                (f"SciPy continuation, 1 core ({len(gears)} sets, extrapolated)", len(gears), t, 0)
+            find = eqx.filter_jit(hj.find_orbit)
+            starts = [np.asarray(find(g.to_model(args.w_min)).s) for g in gears]
+            t, cpu = here(
+                lambda: [
+                    scipy_curve(g, s0, args.w_min, args.w_max)
+                    for g, s0 in zip(gears, starts, strict=True)
+                ]
             )
+            name = f"SciPy continuation, 1 core ({len(gears)} sets, extrapolated)"
+            rows.append((name, len(gears), t, 0, cpu))
     finally:
         shutil.rmtree(root, ignore_errors=True)
         shutil.rmtree(cache, ignore_errors=True)
@@ -153,11 +206,14 @@ def main():
         f"ω̄ {args.w_min}–{args.w_max}, chunk size {args.chunk_size}, "
         f"{os.cpu_count()} CPUs, load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}"
     )
-    print(f"{'run':<62} {'sets':>5} {'s':>8} {'sets/s':>8} {'s/set':>7} {'failed':>6}")
-    for name, n, t, f in rows:
-        print(f"{name:<62} {n:>5} {t:8.1f} {n / t:8.3f} {t / n:7.2f} {f:>6}")
-    for name, n, t, f in rows:
-        record[name] = {"sets": n, "seconds": t, "sets_per_s": n / t, "failed": f}
+    for name, n, t, f, cpu in rows:
+        record[name] = {
+            "sets": n,
+            "seconds": t,
+            "sets_per_s": n / t,
+            "cpu_seconds_per_set": cpu / n,
+            "failed": f,
+        }
     record["load_average"] = load
     if args.json:
         with open(args.json, "w") as fh:

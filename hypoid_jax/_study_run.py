@@ -274,15 +274,17 @@ def _claim(out: Path, study: Study, key: str, chunk_size: int, n_chunks: int) ->
             old = json.loads(meta.read_text())
         except ValueError:
             old = {}
-        if old.get("fingerprint") != key:
-            was = old.get("chunk_size")
-            hint = f" (it was run with chunk_size={was})" if was and was != chunk_size else ""
-            raise StudyError(
-                None,
-                f"{out} holds another study or other settings{hint}; choose another"
-                " directory or delete it",
-            )
-        return
+        if old.get("fingerprint") == key:
+            for stale in [*out.glob(".*.tmp"), *out.glob("chunks/.*.tmp")]:
+                stale.unlink(missing_ok=True)  # left by a killed run
+            return
+        was = old.get("chunk_size")
+        hint = f" (it was run with chunk_size={was})" if was and was != chunk_size else ""
+        raise StudyError(
+            None,
+            f"{out} holds another study or other settings{hint}; choose another"
+            " directory or delete it",
+        )
     out.mkdir(parents=True, exist_ok=True)
     record = {
         "fingerprint": key,

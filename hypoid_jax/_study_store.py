@@ -29,7 +29,7 @@ import numpy as np
 from ._study_worker import POINT_COLUMNS
 
 FORMAT = 1
-_META = ("index", "sets", "summary", "special", "seconds")
+_META = ("index", "sets", "summary", "special", "seconds", "cpu_seconds")
 
 
 @contextlib.contextmanager

@@ -124,9 +124,10 @@ def solve_chunk(task: dict) -> dict:
     Returns:
         {"index", "sets", "leaves" (the batched Branch's leaves, one row per set),
         "points" (per-point columns, NaN padded), "special" (rows per
-        set), "summary" (one row per set), "seconds"}.
+        set), "summary" (one row per set), "seconds", "cpu_seconds" (wall and CPU time of
+        this process for the chunk)}.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     systems, cont = task["systems"], task["continuation"]
     branches, how = run_members(systems, task["w_min"], task["size"], task["n_periods"], cont)
     frames, special, summary = [], [], []
@@ -148,4 +149,5 @@ def solve_chunk(task: dict) -> dict:
         "special": special,
         "summary": summary,
         "seconds": time.perf_counter() - t0,
+        "cpu_seconds": time.process_time() - c0,
     }

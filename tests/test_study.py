@@ -294,3 +294,62 @@ def test_files_open_in_one_line(reference):
     special = pd.read_csv(result.directory / "special_points.csv")
     assert special["set"].tolist() == [0, 1, 2]
     assert dataclasses.is_dataclass(result.study)
+
+
+@pytest.mark.slow
+def test_killed_cli_study_resumes(reference, tmp_path):
+    """SIGKILL a `hypoid-jax study` process after its first chunk; the rerun completes it.
+
+    Two fresh processes (the second loads the compiled batch from a private persistent
+    cache), hence slow.
+    """
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    _, uninterrupted = reference
+    config = tmp_path / "study.toml"
+    config.write_text(
+        textwrap.dedent(
+            f"""
+            [gear]
+            base = "reference"
+
+            [study]
+            half_backlash_um = {BACKLASH}
+            mean_force = [1500.0]
+
+            [continuation]
+            w_min = {W[0]}
+            w_max = {W[1]}
+            capacity = {CONT["capacity"]}
+            special_capacity = {CONT["special_capacity"]}
+            """
+        )
+    )
+    out = tmp_path / "out"
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    cmd = [sys.executable, "-m", "hypoid_jax.cli", "study", "--config", str(config)]
+    cmd += ["--out", str(out), "--workers", "1", "--chunk-size", str(CHUNK), "--no-progress"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = out / "chunks" / "c00000.json"
+    deadline = time.monotonic() + 300
+    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert first.exists() and not (out / "summary.csv").exists()
+    for meta in out.glob("chunks/c*.json"):  # what has a real name is whole
+        assert json.loads(meta.read_text())["sets"]
+        np.load(meta.with_suffix(".npz"))["leaf0"]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    resumed = hj.load_study(out)
+    assert not list(out.rglob(".*.tmp"))  # a temporary file left by the kill is removed
+    assert resumed.summary["set"].tolist() == [0, 1, 2]
+    cols = [c for c in uninterrupted.summary.columns if c != "start"]
+    pd.testing.assert_frame_equal(resumed.summary[cols], uninterrupted.summary[cols])
+    for i in range(3):
+        _same_branch(resumed.branch(i), uninterrupted.branch(i), atol=1e-12)
