@@ -37,6 +37,7 @@ from ._continuation import (
     set_parameter,
     special_points,
 )
+from ._exported import exported
 from ._linear import linear_state
 from ._params import GearParameters, Model
 from ._response import FrequencyResponse
@@ -45,7 +46,7 @@ from ._shooting import find_orbit
 
 _find_orbit = eqx.filter_jit(find_orbit)
 _init = eqx.filter_jit(init)
-_advance = eqx.filter_jit(advance)
+_advance = exported(advance)
 _special_points = eqx.filter_jit(special_points)
 
 DEFAULT_CHUNK = 16

@@ -1,0 +1,93 @@
+"""Skip tracing on later runs: compiled loop functions kept as serialized `jax.export` modules.
+
+JAX's persistent compilation cache saves XLA compiles, but every new process still traces the
+Python (diffrax, the continuation machine), which takes seconds. When the persistent cache is
+on (the CLI turns it on), `exported(fn)` stores the traced function as a serialized StableHLO
+module next to it, keyed by the static structure and the array shapes of its arguments and
+by a hash of this package's source and the library versions; a later process deserializes it
+and goes straight to the (cached) compile. Anything that cannot be exported (e.g. equinox's
+runtime checks in "raise" mode insert host callbacks) falls back to `eqx.filter_jit`.
+"""
+
+import functools
+import hashlib
+import importlib.metadata
+from pathlib import Path
+
+import equinox as eqx
+import jax
+from jax import export
+
+_PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "lineax")
+
+
+@functools.cache
+def _source_fingerprint() -> str:
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    for name in _PACKAGES:
+        digest.update(f"{name}={importlib.metadata.version(name)}".encode())
+    return digest.hexdigest()
+
+
+def _cache_dir() -> Path | None:
+    if not jax.config.jax_enable_compilation_cache:
+        return None
+    directory = jax.config.jax_compilation_cache_dir
+    return Path(directory) / "exported" if directory else None
+
+
+class exported:
+    """`fn(state, *rest) -> state'` with the same structure, jitted and export-cached."""
+
+    def __init__(self, fn):
+        self.fn = fn
+        self.jitted = eqx.filter_jit(fn)
+        self._calls = {}
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, *args):
+        directory = _cache_dir()
+        if directory is None:
+            return self.jitted(*args)
+        dynamic, static = eqx.partition(args, eqx.is_array)
+        leaves, treedef = jax.tree.flatten(dynamic)
+        static_leaves, static_def = jax.tree.flatten(static)
+        # str(treedef) carries the static fields; avoid equinox's (slow) pretty repr.
+        signature = repr(
+            (str(treedef), str(static_def), [repr(x) for x in static_leaves])
+            + tuple((x.shape, str(x.dtype)) for x in leaves)
+        )
+        key = hashlib.sha256((_source_fingerprint() + signature).encode()).hexdigest()[:32]
+        call = self._calls.get(key)
+        if call is None:
+            call = self._load_or_export(directory, key, leaves, treedef, static)
+            self._calls[key] = call
+        if call is False:
+            return self.jitted(*args)
+        state_dynamic, state_static = eqx.partition(args[0], eqx.is_array)
+        out = call(*leaves)
+        return eqx.combine(jax.tree.unflatten(jax.tree.structure(state_dynamic), out), state_static)
+
+    def _load_or_export(self, directory, key, leaves, treedef, static):
+        path = directory / f"{self.fn.__name__}-{key}.jaxexport"
+        try:
+            if path.exists():
+                return export.deserialize(bytearray(path.read_bytes())).call
+            fn = self.fn
+
+            def flat(*flat_leaves):
+                args = eqx.combine(jax.tree.unflatten(treedef, flat_leaves), static)
+                return jax.tree.leaves(eqx.filter(fn(*args), eqx.is_array))
+
+            specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
+            module = export.export(jax.jit(flat))(*specs)
+            directory.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_bytes(module.serialize())
+            tmp.replace(path)
+            return module.call
+        except Exception:  # noqa: BLE001 - any export problem means: use plain jit
+            return False
