@@ -19,7 +19,10 @@ from ._analysis import (  # noqa: E402
     measure_orbit,
     physical_measures,
 )
+from ._attractors import Attractor, IsolaSearch  # noqa: E402
 from ._bifurcation import GRAZING_SURFACE, KIND_NAMES, SpecialPoints  # noqa: E402
+from ._branch_switching import NamedBranch  # noqa: E402
+from ._chaos import ChaosScan, ChaosWindow, LyapunovScan, SweepSettings  # noqa: E402
 from ._continuation import (  # noqa: E402
     Branch,
     Continuation,
@@ -37,6 +40,7 @@ from ._design import (  # noqa: E402
     fold_gradients,
     select_peak,
 )
+from ._diagram import Diagram, bifurcation_diagram  # noqa: E402
 from ._flow import (  # noqa: E402
     Flow,
     Integrator,

@@ -288,11 +288,12 @@ def _run_orbit(args) -> int:
     return 0 if ok else 1
 
 
+from ._cli_diagram import add_diagram as _add_diagram  # noqa: E402  (_cli_diagram.py)
 from ._cli_frc import add_frc as _add_frc  # noqa: E402  (its options and work: _cli_frc.py)
 from ._cli_sensitivity import add_sensitivity as _add_sensitivity  # noqa: E402
 from ._cli_study import add_study as _add_study  # noqa: E402  (options and work: _cli_study.py)
 
-_COMMANDS = (_add_orbit, _add_frc, _add_sensitivity, _add_study)
+_COMMANDS = (_add_orbit, _add_frc, _add_sensitivity, _add_study, _add_diagram)
 
 
 if __name__ == "__main__":
