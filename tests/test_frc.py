@@ -132,12 +132,18 @@ def test_model_input_gives_the_same_curve_without_units(response, frame, capsys)
     assert "frequency response" in capsys.readouterr().err  # the progress bar
 
 
+def _compiled_count():
+    # _advance is export-cached: without a persistent cache it runs its plain filter_jit.
+    jitted = (_frc._find_orbit, _frc._init, _frc._advance.jitted)
+    return [f._cached._cache_size() for f in jitted]
+
+
 def test_values_do_not_recompile(response):
-    sizes = [f._cached._cache_size() for f in (_frc._find_orbit, _frc._init, _frc._advance)]
+    sizes = _compiled_count()
     other = {"capacity": 64, "ds": 0.03, "ds_max": 0.1}
     r = run(w_min=0.95, w_max=1.25, continuation=other, chunk=3)
     assert r.ok and r.bounds == (0.95, 1.25)
-    assert [f._cached._cache_size() for f in (_frc._find_orbit, _frc._init, _frc._advance)] == sizes
+    assert _compiled_count() == sizes
 
 
 def test_start_failure_is_a_clear_error(monkeypatch):
