@@ -156,9 +156,8 @@ def grid_attractors(
     """The distinct attractors reached from the search's initial-condition grid at ω̄ = w."""
     m = model.with_w(w)
     y0s = jnp.asarray(search.initial_conditions(model))
-    strobe, result = _grid_strobes(
-        m, y0s, jnp.asarray(search.n_transient), search.n_record, integrator
-    )
+    n_record = max(search.n_record, p_max + 1)
+    strobe, result = _grid_strobes(m, y0s, jnp.asarray(search.n_transient), n_record, integrator)
     strobe, ok = np.asarray(strobe), np.asarray(result == RESULTS.successful)
     found: list[Attractor] = []
     for k in range(strobe.shape[0]):
