@@ -389,3 +389,32 @@ def test_cli_model_config_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and "[gear]" in err
+
+
+# -- the design helper ---------------------------------------------------------------------
+
+
+def test_minimize_peak_moves_downhill_to_the_active_bound(reference):
+    """On [19, 21] µm the primary peak falls monotonically with b (dA/db < 0): the bounded
+    optimiser must end at the upper bound, lower than where it started."""
+    design = hj.minimize_peak(
+        reference.gear,
+        {"half_backlash_um": (19.0, 21.0)},
+        w_range=REF_WINDOW,
+        continuation=SETTINGS,
+        start=REF_START,
+        maxiter=5,
+    )
+    assert design.at_bound == {"half_backlash_um": "upper"}
+    assert design.values["half_backlash_um"] == pytest.approx(21.0)
+    assert (
+        design.amplitude_um
+        < design.initial_amplitude_um
+        == pytest.approx(reference.amplitude_um, rel=1e-9)
+    )
+    assert float(design.gear.half_backlash) == pytest.approx(21e-6)
+    assert design.history[0]["gradient"]["half_backlash_um"] == pytest.approx(
+        reference.named_gradient["half_backlash_um"], rel=1e-9
+    )
+    with pytest.raises(ValueError, match="unknown parameter"):
+        hj.minimize_peak(reference.gear, {"backlash": (1.0, 2.0)})
