@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._analysis import REGIME_NAMES
 from ._attractors import Attractor
 from ._bifurcation import PERIOD_DOUBLING
 from ._branch_switching import NamedBranch, strobes
@@ -189,6 +190,10 @@ class Diagram:
                     "born_at": b.born_at,
                     "points": b.n_points,
                     "stable_points": int(st.sum()),
+                    "regimes": [  # contact regimes visited, mildest first
+                        REGIME_NAMES[r]
+                        for r in sorted({int(r) for r in b.branch.measures.regime[: b.n_points]})
+                    ],
                     "w_range": [float(u[:, 2].min()), float(u[:, 2].max())] if len(u) else None,
                     "end": b.end,
                     "rejoin_w": b.rejoin_w,
@@ -227,15 +232,17 @@ class Diagram:
             )
         lines = [f"Bifurcation diagram, {rng}, periods up to {self.max_period}", "", "Branches:"]
         lines.append(
-            f"  {'name':<20} {'period':>6} {'parent':<14} {'points':>6} {'stable':>6}"
-            f"  {'ω̄ range':<17} end"
+            f"  {'name':<20} {'period':>6} {'parent':<16} {'points':>6} {'stable':>6}"
+            f"  {'ω̄ range':<15}  {'worst contact':<13} end"
         )
         for r in self.branch_summary():
             wr = r["w_range"]
             span = f"{wr[0]:.4f}–{wr[1]:.4f}" if wr else "-"
+            worst = r["regimes"][-1] if r["regimes"] else "-"
+            contact = {"no_impact": "no loss", "single_sided": "loss", "double_sided": "back flank"}
             lines.append(
-                f"  {r['name']:<20} {r['period']:>6} {r['parent'] or '-':<14} {r['points']:>6}"
-                f" {r['stable_points']:>6}  {span:<17} {r['end']}"
+                f"  {r['name']:<20} {r['period']:>6} {r['parent'] or '-':<16} {r['points']:>6}"
+                f" {r['stable_points']:>6}  {span:<15}  {contact.get(worst, worst):<13} {r['end']}"
             )
         lines += ["", "Period doublings (ω̄) and rejoins:"]
         for b in self.branches:

@@ -24,6 +24,7 @@ import json
 import math
 
 import equinox as eqx
+import equinox._errors as eqx_errors
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -34,6 +35,7 @@ import hypoid_jax as hj
 from hypoid_jax import cli
 from hypoid_jax._analysis import NO_IMPACT, SINGLE_SIDED
 from hypoid_jax._bifurcation import GRAZING_LOSS
+from hypoid_jax._branch_switching import extend, run_branch, truncate
 from hypoid_jax._flow import period_map
 from hypoid_jax._lyapunov import lyapunov_exponents
 from hypoid_jax._transient import settle
@@ -48,6 +50,15 @@ _settle = eqx.filter_jit(settle)
 _shoot = eqx.filter_jit(hj.shoot)
 _lyapunov = eqx.filter_jit(lyapunov_exponents)
 _monodromy = eqx.filter_jit(hj.monodromy)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _keep_equinox_error_mode():
+    """The CLI switches equinox's checks to NaN mode unless EQX_ON_ERROR is set; keep the
+    session's mode (as tests/test_cli.py does), so that nothing leaks into other tests."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("EQX_ON_ERROR", eqx_errors.EQX_ON_ERROR)
+        yield
 
 
 def hill_model(w=1.7):
@@ -240,6 +251,36 @@ def test_special_points_lie_on_their_bracket(ref):
             assert np.linalg.norm(p - a) <= np.linalg.norm(c - a) + 1e-9, (b.name, i)
 
 
+def test_merged_and_resumed_branches_are_one_curve(ref):
+    # the period-1 stretch seeded at 0.62 is two runs (down and up from the seed) merged
+    seeded = ref.branch("P1@0.6200")
+    u = seeded.points()
+    assert np.max(np.linalg.norm(np.diff(u, axis=0), axis=1)) < 0.3
+    # a period-2 branch cut after 10 points and continued from there (as the switching
+    # does past a stop off the parent's doublings) ends where the uncut one does
+    child = ref.branch("P2@0.5307")
+    head = truncate(child.branch, 10)
+    more, closed = run_branch(
+        child.branch.model_at(9),
+        child.points()[9, :2],
+        2,
+        ref.continuation,
+        1.0,
+        child.branch.tangent[9],
+    )
+    joined = extend(head, more)
+    v = np.asarray(joined.u[: int(joined.n)])
+    assert not closed and np.array_equal(v[:10], child.points()[:10])
+    assert int(joined.n) == 10 + int(more.n) - 1
+    assert np.linalg.norm(v[-1] - child.points()[-1]) < 0.05
+    kinds = np.asarray(joined.special.kind[: int(joined.special.n)])
+    assert list(kinds[: int(head.special.n)]) == list(
+        np.asarray(head.special.kind[: int(head.special.n)])
+    )
+    index = np.asarray(joined.special.index[: int(joined.special.n)])
+    assert np.all(np.diff(index) >= 0) and index[-1] == int(joined.n) - 1
+
+
 def test_chaos_window_and_lyapunov_consistency(ref):
     scan = ref.lyapunov
     assert np.all(scan.ok) and np.max(scan.sum_error) < 1e-8
@@ -396,3 +437,46 @@ def test_reference_chaotic_attractor_at_1_5():
         assert abs(h[999] - h[-1]) < 0.005
         lams.append(float(ly.exponents[0]))
     assert min(lams) > 0.06 and max(lams) - min(lams) < 0.005
+
+
+@pytest.mark.slow
+def test_reference_period_three_isola_closes_and_doubles():
+    d = hj.bifurcation_diagram(
+        hj.reference_gear(),
+        1.75,
+        1.98,
+        max_period=6,
+        sweeps=None,
+        isolas=hj.IsolaSearch(ws=(1.87,), grid=4),
+        chaos=None,
+        progress=False,
+    )
+    isola = [b for b in d.branches if b.name.startswith("isola-P3")]
+    assert len(isola) == 1 and isola[0].end == "closed on itself"
+    u = isola[0].points()
+    assert (u[:, 2].min(), u[:, 2].max()) == pytest.approx((1.8037, 1.9470), abs=2e-4)
+    assert pd_ws(isola[0]) == pytest.approx([1.88036, 1.89126], abs=1e-4)
+    child = [b for b in d.branches if b.parent == isola[0].name]
+    assert len(child) == 1 and child[0].period == 6 and child[0].rejoin_w is not None
+    assert all(a.branch is not None for a in d.attractors if a.periodic)
+
+
+@pytest.mark.slow
+def test_reference_period_five_isola_inside_the_chaotic_band():
+    d = hj.bifurcation_diagram(
+        hj.reference_gear(),
+        1.55,
+        1.65,
+        max_period=5,
+        sweeps=None,
+        isolas=hj.IsolaSearch(ws=(1.6,), grid=6, n_transient=500, n_record=48),
+        chaos=None,
+        progress=False,
+    )
+    isola = [b for b in d.branches if b.name.startswith("isola-P5")]
+    assert len(isola) == 1 and isola[0].end == "closed on itself"
+    u = isola[0].points()
+    assert (u[:, 2].min(), u[:, 2].max()) == pytest.approx((1.5936, 1.6272), abs=2e-4)
+    assert not isola[0].pd_points()  # bounded by two folds, no doublings
+    chaotic = [a for a in d.attractors if a.w == 1.6 and a.period == 0]
+    assert chaotic  # it coexists with the chaotic attractor
