@@ -6,9 +6,10 @@ continuation, the refinement of the peak and of the fold), and steps h and h/2 a
 by Richardson extrapolation. The finite-difference side reads the refined special points
 only, never the sensitivity code.
 
-Cost: every curve here uses the same static settings (capacity 64, as tests/test_frc.py)
-over a short ω̄ window that starts on the resonant branch (a start guess at the window's
-low end), so the continuation compiles once and each curve takes a fraction of a second.
+Cost: every curve here uses the same static settings (capacity 400, as the notebook, whose
+kernel then finds these compilations in the session's persistent cache) over a short ω̄
+window that starts on the resonant branch (a start guess at the window's low end), so the
+continuation compiles once and each curve takes a fraction of a second.
 """
 
 import dataclasses
@@ -40,7 +41,7 @@ from hypoid_jax._named_parameters import (
     with_named,
 )
 
-SETTINGS = {"capacity": 64}
+SETTINGS = {"capacity": 400}  # as notebooks/sensitivity.ipynb: its kernel reuses our compiles
 REL = 1e-5  # asserted; the Richardson estimates agree to ~1e-7 or better
 
 # Reference set: resonant branch from ω̄ = 0.65 (the stable double-sided orbit there) through
@@ -361,12 +362,31 @@ def run_cli(argv):
     return code, out.getvalue()
 
 
+def run_command(argv):
+    """The command as cli.main runs it, without main's switching of JAX's persistent cache:
+    with the session's cache on (tests/conftest.py), flipping it changes JAX's in-memory cache
+    keys, and everything already compiled in this process would compile again."""
+    args = cli._parser().parse_args(argv)
+    out = io.StringIO()
+    with redirect_stdout(out):
+        code = args.run(args)
+    return code, out.getvalue()
+
+
+@pytest.fixture
+def restore_jax_cache():
+    old = (jax.config.jax_enable_compilation_cache, jax.config.jax_compilation_cache_dir)
+    yield
+    jax.config.update("jax_enable_compilation_cache", old[0])
+    jax.config.update("jax_compilation_cache_dir", old[1])
+
+
 def test_cli_prints_the_peak_and_its_gradients(reference, tmp_path):
     config = tmp_path / "gear.toml"
     config.write_text(
-        '[gear]\nbase = "reference"\n\n[continuation]\ncapacity = 64\nw_min = 0.65\nw_max = 0.9\n'
+        '[gear]\nbase = "reference"\n\n[continuation]\ncapacity = 400\nw_min = 0.65\nw_max = 0.9\n'
     )
-    code, out = run_cli(["sensitivity", "--config", str(config), "--no-progress", "--no-cache"])
+    code, out = run_command(["sensitivity", "--config", str(config), "--no-progress"])
     assert code == 0
     rec = json.loads(out)
     assert rec["result"] == "successful"
@@ -382,10 +402,10 @@ def test_cli_prints_the_peak_and_its_gradients(reference, tmp_path):
     assert folds and {"w", "rpm", "w_gradient", "rpm_gradient"} <= set(folds[0])
 
 
-def test_cli_model_config_is_a_one_line_error(tmp_path, capsys):
+def test_cli_model_config_is_a_one_line_error(tmp_path, capsys, restore_jax_cache):
     config = tmp_path / "model.toml"
     config.write_text("[model]\nzeta = 0.05\nFm = 0.3\n")
-    code, out = run_cli(["sensitivity", "--config", str(config), "--near", "0.8"])
+    code, out = run_cli(["sensitivity", "--config", str(config), "--near", "0.8", "--no-cache"])
     err = capsys.readouterr().err
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and "[gear]" in err
