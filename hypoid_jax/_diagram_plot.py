@@ -5,7 +5,8 @@
    marked by type; top axis in pinion rpm when a gear set is known.
 2. Poincaré section: the sweeps' strobes X(kT) as grey dots, and the strobes of every
    branch's orbits (n curves for a period-n branch) in the branch colours.
-3. The largest Lyapunov exponent of each sweep's attractor, with the chaos threshold.
+3. The largest Lyapunov exponent of each sweep's attractor, with the chaos threshold (only
+   when the scan was run).
 
 Chaos windows are shaded in every panel.
 """
@@ -106,9 +107,6 @@ def _draw_poincare(ax, diagram) -> None:
 
 def _draw_lyapunov(ax, diagram) -> list:
     scan = diagram.lyapunov
-    if scan is None:
-        ax.text(0.5, 0.5, "Lyapunov scan not run", transform=ax.transAxes, ha="center")
-        return []
     lab = np.array(scan.label)
     lam = scan.exponents[:, 0]
     looks = {
@@ -137,23 +135,29 @@ def plot_diagram(diagram, fig=None):
         from .plotting import _pyplot
 
         fig = _pyplot().figure(figsize=(11, 11), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True, gridspec_kw={"height_ratios": [3.0, 2.2, 1.2]})
-    ax_amp, ax_poi, ax_lya = axes
+    if diagram.lyapunov is not None:
+        ratios = [3.0, 2.2, 1.2]
+    else:  # no scan: amplitude and Poincaré panels only
+        ratios = [3.0, 2.2]
+    axes = fig.subplots(len(ratios), 1, sharex=True, gridspec_kw={"height_ratios": ratios})
+    ax_amp, ax_poi = axes[:2]
+    ax_lya = axes[2] if len(axes) > 2 else None
     for ax in axes:
         _shade(ax, diagram)
         ax.grid(True, alpha=0.3)
 
     marks = _draw_amplitudes(ax_amp, diagram)
     _draw_poincare(ax_poi, diagram)
-    lya = _draw_lyapunov(ax_lya, diagram)
+    lya = _draw_lyapunov(ax_lya, diagram) if ax_lya is not None else []
 
     lo, hi = diagram.bounds
     pad = 0.01 * (hi - lo)
-    ax_lya.set_xlim(lo - pad, hi + pad)
+    axes[-1].set_xlim(lo - pad, hi + pad)
     ax_amp.set_ylabel("DTE amplitude (x_max − x_min)/2  [X = δ/b]")
     ax_poi.set_ylabel("Poincaré section X(kT)")
-    ax_lya.set_ylabel("λ1 (per unit τ)")
-    ax_lya.set_xlabel("frequency ratio ω̄ = ω_m / ω_n")
+    if ax_lya is not None:
+        ax_lya.set_ylabel("λ1 (per unit τ)")
+    axes[-1].set_xlabel("frequency ratio ω̄ = ω_m / ω_n")
 
     periods = sorted({b.period for b in diagram.branches})
     handles = [

@@ -419,9 +419,13 @@ def test_reference_period_doubling_cascade():
         chaos=None,
         progress=False,
     )
-    assert [b.name for b in d.branches] == ["P1", "P2@1.1790", "P4@1.3030", "P8@1.3213"]
-    assert [b.rejoin_w for b in d.branches[1:]] == pytest.approx([1.8033, 1.7334, 1.7262], abs=1e-4)
-    first = [b.born_at for b in d.branches[1:]] + [pd_ws(d.branches[-1])[0]]
+    assert [b.period for b in d.branches] == [1, 2, 4, 8]
+    # each child is born at one doubling of its parent and rejoins it at the other (which
+    # end it starts from depends on the order in which the parent passes them)
+    pairs = [sorted([b.born_at, b.rejoin_w]) for b in d.branches[1:]]
+    expected = [[1.17901, 1.80331], [1.30304, 1.73339], [1.32132, 1.72618]]
+    assert pairs == [pytest.approx(p, abs=1e-4) for p in expected]
+    first = [p[0] for p in pairs] + [min(pd_ws(d.branches[-1]))]
     ratios = [(first[k + 1] - first[k]) / (first[k + 2] - first[k + 1]) for k in range(2)]
     assert 3.0 < ratios[1] < ratios[0] < 8.0  # towards Feigenbaum's 4.669...
 
