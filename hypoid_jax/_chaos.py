@@ -57,7 +57,7 @@ class SweepSettings:
 
     def frequencies(self, w_min: float, w_max: float) -> np.ndarray:
         n = max(2, int(round((w_max - w_min) / self.step)) + 1)
-        return np.linspace(w_min, w_max, n)
+        return np.round(np.linspace(w_min, w_max, n), 12)  # 0.58, not 0.5800000000000001
 
 
 @dataclasses.dataclass(frozen=True)
