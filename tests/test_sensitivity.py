@@ -257,6 +257,7 @@ def test_peak_does_not_move_when_the_integrator_tightens(reference):
 # -- batches -------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # its own compilation of the batched second-order solve (~25-50 s)
 def test_vmapped_gradients_equal_one_by_one(reference):
     gears = [reference.gear, with_named(reference.gear, {"half_backlash_um": 19.0})]
     batch = design_sensitivities(
