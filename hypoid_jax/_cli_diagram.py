@@ -33,7 +33,7 @@ import math
 import sys
 from collections.abc import Mapping
 
-from ._cli_frc import DEFAULT_RANGE, _frequency, _period, continuation_table
+from ._cli_frc import DEFAULT_RANGE, _period, add_frequency_range, continuation_table
 
 DEFAULT_OUT = "diagram_out"
 _PARTS = ("sweeps", "isolas", "chaos")
@@ -56,18 +56,7 @@ def add_diagram(sub, common) -> None:
             " sweeps/isolas/chaos = false to skip a part)."
         ),
     )
-    p.add_argument(
-        "--w-min",
-        type=_frequency,
-        metavar="A",
-        help="low end of the ω̄ range (default: [continuation].w_min, else 0.2)",
-    )
-    p.add_argument(
-        "--w-max",
-        type=_frequency,
-        metavar="B",
-        help="high end of the ω̄ range (default: [continuation].w_max, else 2.0)",
-    )
+    add_frequency_range(p)
     p.add_argument(
         "--max-period",
         type=_period,

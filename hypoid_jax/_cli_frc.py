@@ -28,6 +28,22 @@ _NOT_SETTABLE = {
 }
 
 
+def add_frequency_range(p) -> None:
+    """The --w-min / --w-max arguments shared by the curve-based commands."""
+    p.add_argument(
+        "--w-min",
+        type=_frequency,
+        metavar="A",
+        help="low end of the ω̄ range (default: [continuation].w_min, else 0.2)",
+    )
+    p.add_argument(
+        "--w-max",
+        type=_frequency,
+        metavar="B",
+        help="high end of the ω̄ range (default: [continuation].w_max, else 2.0)",
+    )
+
+
 def _frequency(text: str) -> float:
     try:
         value = float(text)
@@ -62,18 +78,7 @@ def add_frc(sub, common) -> None:
             " ds_max, capacity, ...)."
         ),
     )
-    p.add_argument(
-        "--w-min",
-        type=_frequency,
-        metavar="A",
-        help="low end of the ω̄ range (default: [continuation].w_min, else 0.2)",
-    )
-    p.add_argument(
-        "--w-max",
-        type=_frequency,
-        metavar="B",
-        help="high end of the ω̄ range (default: [continuation].w_max, else 2.0)",
-    )
+    add_frequency_range(p)
     p.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})"
     )
