@@ -24,6 +24,7 @@ from jaxtyping import Array, Float, Int
 from ._model import BACK, DRIVE, SEPARATED, exit_condition, phase_field, region_of
 from ._params import Model
 from ._results import RESULTS
+from ._solver import UnrolledDopri8
 from ._stepping import GrazingSafeController
 
 _TERM = diffrax.ODETerm(phase_field)
@@ -40,7 +41,8 @@ class Integrator(eqx.Module):
         dtmax: largest step in mesh phase (rad); the grazing-safe cap applies below it.
         differentiate_roots: differentiate switch and extremum phases (static; needed only
             for second derivatives).
-        solver: the diffrax solver (explicit Runge–Kutta; Dopri8 by default).
+        solver: the diffrax solver (explicit Runge–Kutta; Dopri8 with unrolled stages by
+            default).
     """
 
     rtol: float = 1e-10
@@ -49,7 +51,7 @@ class Integrator(eqx.Module):
     max_segments: int = eqx.field(static=True, default=32)
     dtmax: float = 0.25
     differentiate_roots: bool = eqx.field(static=True, default=False)
-    solver: diffrax.AbstractSolver = diffrax.Dopri8(scan_kind="lax")
+    solver: diffrax.AbstractSolver = UnrolledDopri8()
 
 
 class Flow(eqx.Module):

@@ -6,7 +6,9 @@ map would jump. This controller wraps diffrax's PID controller and caps each pro
 with a local quadratic model of the distance to the region boundary, g(θ + h) ≈ g + g' h +
 g'' h²/2: if the model dips to the surface and back, the step ends at its predicted bottom
 (so the sign change is seen); if it reaches the surface once, the step may overshoot it by
-half; otherwise only the PID proposal and `dtmax` apply.
+half; if it predicts a minimum well below the current distance, the step ends at the
+predicted bottom so that the model is re-made closer to it; otherwise only the PID proposal
+and `dtmax` apply.
 """
 
 import equinox as eqx
@@ -17,6 +19,7 @@ from jax import lax
 from ._model import SEPARATED, exit_condition, phase_field
 
 _POSITIVE = 1e-12
+_APPROACH = 0.5  # a predicted minimum below this fraction of g is approached step by step
 
 
 def _boundary_derivatives(t, y, args):
@@ -46,7 +49,12 @@ def safe_step(t, y, args):
     n_positive = jnp.sum(positive)
     first = jnp.min(jnp.where(positive, roots, jnp.inf))
     vertex = -g1 / safe_g2
-    return jnp.where(n_positive == 2, vertex, jnp.where(n_positive == 1, 1.5 * first, jnp.inf))
+    # Heading for a minimum of g that the model puts low compared with g now: the model is
+    # only accurate near its base, so step to the predicted bottom and look again from there
+    # (a shallow dip through the surface is then seen however the steps fell before it).
+    approaching = (g1 < 0) & (g2 > 0) & (g - g1**2 / (2.0 * safe_g2) < _APPROACH * g)
+    cap = jnp.where(approaching, vertex, jnp.inf)
+    return jnp.where(n_positive == 2, vertex, jnp.where(n_positive == 1, 1.5 * first, cap))
 
 
 class GrazingSafeController(AbstractAdaptiveStepSizeController):

@@ -193,15 +193,15 @@ def test_start_on_surface_at_rest():
     assert rel_err(phi, want.monodromy) < 1e-8
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limit: a dip below X = 1 shallower than ~1e-6 (here 6e-7) inside one step"
-    " is not seen by the grazing-safe step control; y(T) is then off by ~1e-9 and Φ by ~3e-3",
-)
-def test_very_shallow_grazing_dip_is_detected():
-    model, y0 = _grazing_case(3e-6)
+@pytest.mark.parametrize("depth", [3e-6, 1e-7, 1e-8])
+def test_very_shallow_grazing_dip_is_detected(depth):
+    """A dip through X = 1 far shallower than one step's reach (the step control approaches
+    every low minimum of the distance to the surface step by step)."""
+    model, y0 = _grazing_case(depth)
     want = ref.period_map(to_ref(model), y0, monodromy=True, max_step=0.05)
     flow, phi, _ = period_jacobians(model, jnp.asarray(y0), TIGHT)
     assert want.n_switches == 2
     assert int(flow.n_switches) == 2
-    assert rel_err(phi, want.monodromy) < 1e-9
+    # Both codes locate two switches of a near-double root (separation ~√depth), which
+    # costs digits of Φ as the dip gets shallower.
+    assert rel_err(phi, want.monodromy) < (1e-9 if depth > 1e-8 else 1e-8)
