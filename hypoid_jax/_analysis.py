@@ -1,11 +1,12 @@
 """Response measures of a periodic orbit, non-dimensional and in physical units."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float, Int
 
 from ._flow import Flow, Integrator, newton_along_orbit, sample_phases, sampled_period
-from ._model import BACK, SEPARATED, acceleration, mesh_force, region_of
+from ._model import BACK, SEPARATED, acceleration, mesh_force, region_backlash, region_of
 from ._params import GearParameters, Model
 
 NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
@@ -21,7 +22,8 @@ class Measures(eqx.Module):
         x_max, x_min: extremes of X, located on the orbit (X' = 0) with real solver steps.
         amplitude: (x_max − x_min)/2.
         mean, rms: mean of X and RMS of X about its mean.
-        force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b).
+        force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b);
+            the maximum is located on the orbit (dF/dθ = 0), the minimum is a sample minimum.
         accel_max: max |X''| (d²X/dτ²), the gear-body acceleration (noise proxy).
         regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
@@ -64,27 +66,59 @@ def contact_regime(flow: Flow) -> Int[Array, ""]:
     return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
 
 
-def _extreme(model, integrator, theta, samples, sign):
-    """Extreme of X: Newton on X' = 0 from the best sample, with real solver steps."""
-    k = jnp.argmax(sign * samples[:, 0])
+def _refine_on_orbit(model, integrator, theta, samples, k, residual):
+    """State at a root of `residual` near sample k: Newton with real solver steps."""
     h = theta[1] - theta[0]
-    y_k = samples[k]
-    args = (model, region_of(y_k))
-
-    def velocity(y, dy):
-        return y[1], dy[1], jnp.zeros_like(y[1])
-
-    _, y = newton_along_orbit(
+    args = (model, region_of(samples[k]))
+    return newton_along_orbit(
         integrator,
         args,
         theta[k],
-        y_k,
+        samples[k],
         theta[k] - h,
         theta[k] + h,
-        velocity,
+        residual,
         _EXTREMUM_NEWTON_STEPS,
     )
+
+
+def _extreme(model, integrator, theta, samples, sign):
+    """Extreme of X: Newton on X' = 0 from the best sample."""
+
+    def velocity(t, y, dy):
+        return y[1], dy[1], jnp.zeros_like(y[1])
+
+    k = jnp.argmax(sign * samples[:, 0])
+    _, y = _refine_on_orbit(model, integrator, theta, samples, k, velocity)
     return y[0]
+
+
+def _force_peak(model, integrator, theta, samples, force):
+    """Largest elastic mesh force κ(θ)·fb(X): Newton on dF/dθ = 0 from the best sample
+    (never below the best sample, e.g. when the maximum sits at a switch)."""
+    k = jnp.argmax(force)
+    region = region_of(samples[k])
+
+    def slope(t, y, dy):
+        kappa, k1, k2 = _kappa_derivatives(model, t)
+        fb, fb1 = region_backlash(y[0], region), region**2  # fb is affine in X per region
+        x1, x2 = dy[0], dy[1] / model.w
+        g = k1 * fb + kappa * fb1 * x1
+        g1 = k2 * fb + 2 * k1 * fb1 * x1 + kappa * fb1 * x2
+        return g, g1, jnp.zeros_like(g)
+
+    t, y = _refine_on_orbit(model, integrator, theta, samples, k, slope)
+    return jnp.maximum(force[k], model.kappa(t) * region_backlash(y[0], region))
+
+
+def _kappa_derivatives(model, t):
+    """κ, dκ/dθ, d²κ/dθ² at phase t."""
+
+    def d_kappa(t_):
+        return jax.jvp(model.kappa, (t_,), (jnp.ones_like(t_),))
+
+    (kappa, k1), (_, k2) = jax.jvp(d_kappa, (t,), (jnp.ones_like(t),))
+    return kappa, k1, k2
 
 
 def measures_from_flow(
@@ -97,6 +131,7 @@ def measures_from_flow(
     x_max = _extreme(model, integrator, theta, flow.samples, 1.0)
     x_min = _extreme(model, integrator, theta, flow.samples, -1.0)
     force = mesh_force(model, theta, x)
+    force_max = _force_peak(model, integrator, theta, flow.samples, force)
     coefficients = 2.0 * jnp.fft.rfft(x) / x.shape[0]
     spectrum = jnp.abs(coefficients).at[0].multiply(0.5)
     return Measures(
@@ -105,7 +140,7 @@ def measures_from_flow(
         amplitude=0.5 * (x_max - x_min),
         mean=jnp.mean(x),
         rms=jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2)),
-        force_max=jnp.max(force),
+        force_max=force_max,
         force_min=jnp.min(force),
         accel_max=jnp.max(jnp.abs(a)),
         regime=contact_regime(flow),

@@ -104,10 +104,12 @@ class Illinois(eqx.Module):
 
     def update(self, c, fc, lam_c) -> "Illinois":
         same_as_b = jnp.sign(fc) == jnp.sign(self.fb)
-        halve = same_as_b & self.kept_a
+        # Anderson–Björck scaling of the retained end (Illinois' fixed 1/2 where it fails).
+        m = 1.0 - fc / jnp.where(self.fb == 0, 1.0, self.fb)
+        scale = jnp.where(m > 0, m, 0.5)
         return Illinois(
             a=jnp.where(same_as_b, self.a, self.b),
-            fa=jnp.where(same_as_b, jnp.where(halve, 0.5 * self.fa, self.fa), self.fb),
+            fa=jnp.where(same_as_b, scale * self.fa, self.fb),
             b=c,
             fb=fc,
             lam_a=jnp.where(same_as_b, self.lam_a, self.lam_b),

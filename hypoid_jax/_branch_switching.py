@@ -443,7 +443,8 @@ def switch_children(
         child = NamedBranch(name, branch, parent.name, "period_doubling", w, i)
         end = _describe_end(branch, lo, hi)
         if match is not None and match[0] is not None:
-            k, d = match
+            k = match[0]
+            d = float(np.linalg.norm(np.asarray(branch.u[int(branch.n) - 1]) - sp_u[k]))
             w_k = float(sp_u[k, 2])
             end = f"rejoined {parent.name} at the PD point ω̄ = {w_k:.5f}"
             child = dataclasses.replace(child, rejoin_w=w_k, rejoin_index=k, rejoin_distance=d)

@@ -106,7 +106,7 @@ class Continuation(eqx.Module):
     atol: float = 1e-9
     refine_tol: float = 1e-9
     refine_max_iter: int = 40
-    samples_per_period: int = eqx.field(static=True, default=128)
+    samples_per_period: int = eqx.field(static=True, default=64)
     integrator: Integrator = Integrator()
 
 
@@ -208,6 +208,7 @@ class ContinuationState(eqx.Module):
     mode: Int[Array, ""]
     base: _Point  # last accepted point (left end of a bracket while refining)
     right: _Point  # accepted point whose bracket is being refined
+    previous: Float[Array, "2 3"]  # [u, tangent] of the point before the base (NaN at first)
     ds: Float[Array, ""]  # continuation step
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " 3"]
@@ -288,6 +289,38 @@ def _bracket_start(base: _Point, right: _Point, kind) -> Illinois:
     return Illinois.start(base.psi[kind], eta_right, right.psi[kind], base.u[2], right.u[2])
 
 
+def predict(base: _Point, eta, first: Float[Array, "2 3"], second: Float[Array, "2 3"]):
+    """Point on the branch predicted at arclength η along base.tangent.
+
+    A cubic Hermite curve in η = t_base·(u − u_base) through two points of the branch, each
+    given as [u, unit tangent] (dη/ds = t_base·t there): inside a bracket being refined, the
+    two converged points nearest the trial; when continuing, the base and the point before
+    it (extrapolation). Newton then starts O(Δη⁴) rather than O(η²) from the branch, which
+    saves about one evaluation per point and most of them late in a refinement. Falls back to
+    the tangent line when a point is missing or the branch turned too sharply.
+    """
+    eta_1, eta_2 = base.tangent @ (first[0] - base.u), base.tangent @ (second[0] - base.u)
+    turn_1, turn_2 = base.tangent @ first[1], base.tangent @ second[1]
+    usable = (
+        jnp.all(jnp.isfinite(first))
+        & jnp.all(jnp.isfinite(second))
+        & (jnp.abs(eta_2 - eta_1) > 0)
+        & (jnp.minimum(turn_1, turn_2) > 0.5)
+    )
+    h = jnp.where(usable, eta_2 - eta_1, 1.0)
+    m_1 = first[1] / jnp.where(usable, turn_1, 1.0)
+    m_2 = second[1] / jnp.where(usable, turn_2, 1.0)
+    x = (eta - eta_1) / h
+    h00, h10 = 2 * x**3 - 3 * x**2 + 1, x**3 - 2 * x**2 + x
+    h01, h11 = -2 * x**3 + 3 * x**2, x**3 - x**2
+    hermite = h00 * first[0] + h10 * h * m_1 + h01 * second[0] + h11 * h * m_2
+    return jnp.where(usable, hermite, base.u + eta * base.tangent)
+
+
+def _nodes(p: _Point) -> Float[Array, "2 3"]:
+    return jnp.stack([p.u, p.tangent])
+
+
 def init(
     model: Model,
     s,
@@ -340,6 +373,7 @@ def init(
         mode=jnp.asarray(CONTINUE),
         base=placeholder,
         right=placeholder,
+        previous=jnp.full((2, 3), jnp.nan),
         ds=jnp.asarray(cont.ds, dtype=float),
         eta=jnp.zeros(()),
         u_iter=u0,
@@ -387,7 +421,14 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     grow = jnp.where(state.newton_k <= cont.newton_fast, 1.5, 1.0)
     grow = jnp.where(state.newton_k >= cont.newton_slow, 0.6, grow)
     grow = jnp.where(turn < 0.5 * (1.0 + cont.min_turn), jnp.minimum(grow, 0.7), grow)
-    ds_accept = jnp.where(first, state.ds, jnp.clip(state.ds * grow, cont.ds_min, cont.ds_max))
+    # The tangent turns by about (curvature × step): keep the next turn to half the largest
+    # accepted one, so that steps are not wasted on rejections where the branch bends.
+    turn_angle = jnp.arccos(jnp.clip(turn, -1.0, 1.0))
+    chord = jnp.linalg.norm(state.u_iter - base.u)
+    max_angle = 0.5 * jnp.arccos(cont.min_turn)
+    bend_limit = jnp.where(turn_angle > 0, max_angle * chord / turn_angle, jnp.inf)
+    ds_next = jnp.minimum(state.ds * grow, jnp.maximum(bend_limit, 0.5 * state.ds))
+    ds_accept = jnp.where(first, state.ds, jnp.clip(ds_next, cont.ds_min, cont.ds_max))
     start_refine = accept & jnp.any(flags)
 
     # -- refinement: an Illinois trial converged or failed ---------------------------------
@@ -432,7 +473,16 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     base = _select(move, new_base, base)
     eta = jnp.where(keep_refining, illinois.trial(), jnp.where(move | reject, ds, state.eta))
     restart = keep_refining | move | reject
-    u_iter = jnp.where(restart, base.u + eta * base.tangent, state.u_iter - du)
+    # (The first base is the start guess, not a branch point: nothing to extrapolate from.)
+    previous = jnp.where(move, jnp.where(first, jnp.nan, _nodes(state.base)), state.previous)
+    # A refinement trial interpolates between the last converged trial and the bracket end
+    # on the trial's other side; a continuation step extrapolates from base and previous.
+    trial = _select(new_bracket, right, last_trial)
+    trial_eta = base.tangent @ (trial.u - base.u)
+    end = _select(eta < trial_eta, base, right)
+    first_node = jnp.where(keep_refining, _nodes(end), previous)
+    second_node = jnp.where(keep_refining, _nodes(trial), _nodes(base))
+    u_iter = jnp.where(restart, predict(base, eta, first_node, second_node), state.u_iter - du)
     newton_k = jnp.where(restart, 0, state.newton_k + iterate.astype(int))
 
     lo, hi = cont.bounds
@@ -452,6 +502,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         mode=mode,
         base=base,
         right=right,
+        previous=previous,
         ds=ds,
         eta=eta,
         u_iter=u_iter,
@@ -459,7 +510,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         pending=pending,
         kind=jnp.where(new_bracket, next_kind, state.kind),
         illinois=illinois,
-        trial=_select(new_bracket, right, last_trial),
+        trial=trial,
         done=state.done | out_of_range | too_small | start_failed | full | rejoined,
         evaluations=state.evaluations + 1,
         branch=branch,

@@ -104,7 +104,7 @@ def _taylor_root(g, g1, g2, lo, hi):
 def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
     """Move (t, y) along the orbit, with real solver steps, to a root of a state function.
 
-    `residual(y, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each iteration
+    `residual(t, y, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each iteration
     takes the Taylor root nearest to the current phase within [lo, hi] and steps there.
     The phase carries no derivative unless `integrator.differentiate_roots`: first derivatives
     are exact either way (the fields of both regions agree on a switching surface, and X is
@@ -113,7 +113,7 @@ def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
 
     def newton(carry, _):
         t, y = carry
-        g, g1, g2 = residual(y, phase_field(t, y, args))
+        g, g1, g2 = residual(t, y, phase_field(t, y, args))
         t_new = t + _taylor_root(g, g1, g2, lo - t, hi - t)
         if not integrator.differentiate_roots:
             t_new = lax.stop_gradient(t_new)
@@ -128,7 +128,7 @@ def _land_on_surface(integrator, t_b, y_b, t_lo, args):
     model, region = args
     surface = jnp.where(region == SEPARATED, jnp.sign(y_b[0]), region)
 
-    def distance(y, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
+    def distance(t, y, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
         return y[0] - surface, dy[0], dy[1] / model.w
 
     t_s, y_s = newton_along_orbit(

@@ -35,8 +35,8 @@ class UnrolledDopri8(diffrax.Dopri8):
         if made_jump is not False:
             f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: f0)
         fields = [f0]
-        for node, row in zip(_NODES[1:], _TABLEAU.a_lower):
-            slope = sum(float(a) * f for a, f in zip(row, fields) if a != 0.0)
+        for node, row in zip(_NODES[1:], _TABLEAU.a_lower, strict=True):
+            slope = sum(float(a) * f for a, f in zip(row, fields, strict=True) if a != 0.0)
             fields.append(terms.vf(t0 + float(node) * h, y0 + h * slope, args))
         k = h * jnp.stack(fields)  # stage increments, as diffrax's dense output expects
         y1 = y0 + jnp.asarray(_TABLEAU.b_sol, dtype=k.dtype) @ k

@@ -181,10 +181,11 @@ def test_one_child_per_pair_of_doublings_and_it_rejoins_the_partner(ref):
     assert [b.name for b in children] == ["P2@0.5307"]
     child = children[0]
     assert child.rejoin_w == pytest.approx(w_pd[1], abs=1e-12)
-    # the child's last points approach the partner doubling point
+    # the child's last points approach the partner doubling point; the last one is the
+    # bracket's end, at most one step past it
     u_pd = np.asarray(p1.branch.special.u[child.rejoin_index])
     dist = np.linalg.norm(child.points() - u_pd, axis=1)
-    assert dist[-1] < 0.05 and dist[-1] < dist[-3] < dist[-5]
+    assert dist[-1] <= hj.Continuation().ds_max and dist[-1] < dist[-3] < dist[-5]
     assert child.rejoin_distance == pytest.approx(dist[-1])
     # both doublings name the child in the table
     rows = [r for r in ref.special_points_table() if r["branch"] == "P1"]
@@ -272,7 +273,8 @@ def test_merged_and_resumed_branches_are_one_curve(ref):
     v = np.asarray(joined.u[: int(joined.n)])
     assert not closed and np.array_equal(v[:10], child.points()[:10])
     assert int(joined.n) == 10 + int(more.n) - 1
-    assert np.linalg.norm(v[-1] - child.points()[-1]) < 0.05
+    # both end one step (≤ ds_max) past the same rejoin point
+    assert np.linalg.norm(v[-1] - child.points()[-1]) < 2 * hj.Continuation().ds_max
     kinds = np.asarray(joined.special.kind[: int(joined.special.n)])
     assert list(kinds[: int(head.special.n)]) == list(
         np.asarray(head.special.kind[: int(head.special.n)])
