@@ -420,14 +420,15 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     flags = crossings(base.psi, point.psi, n_periods > 1) & ~first
     grow = jnp.where(state.newton_k <= cont.newton_fast, 1.5, 1.0)
     grow = jnp.where(state.newton_k >= cont.newton_slow, 0.6, grow)
-    grow = jnp.where(turn < 0.5 * (1.0 + cont.min_turn), jnp.minimum(grow, 0.7), grow)
-    # The tangent turns by about (curvature × step): keep the next turn to half the largest
-    # accepted one, so that steps are not wasted on rejections where the branch bends.
+    # The tangent turns by about (curvature × step): shrink where this step turned by more
+    # than half the largest accepted turn, and do not grow into such a bend, so that steps
+    # are not wasted on rejections. (Factors, not a continuous limit: the step sizes, and so
+    # the points, then do not depend on rounding, and a batch reproduces one-by-one runs.)
     turn_angle = jnp.arccos(jnp.clip(turn, -1.0, 1.0))
-    chord = jnp.linalg.norm(state.u_iter - base.u)
     max_angle = 0.5 * jnp.arccos(cont.min_turn)
-    bend_limit = jnp.where(turn_angle > 0, max_angle * chord / turn_angle, jnp.inf)
-    ds_next = jnp.minimum(state.ds * grow, jnp.maximum(bend_limit, 0.5 * state.ds))
+    grow = jnp.where(turn_angle * grow > max_angle, jnp.minimum(grow, 1.0), grow)
+    grow = jnp.where(turn_angle > max_angle, jnp.minimum(grow, 0.7), grow)
+    ds_next = state.ds * grow
     ds_accept = jnp.where(first, state.ds, jnp.clip(ds_next, cont.ds_min, cont.ds_max))
     start_refine = accept & jnp.any(flags)
 

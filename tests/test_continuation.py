@@ -197,9 +197,15 @@ def test_linear_branch_is_the_closed_form(linear_branch):
     assert br["n"] > 10 and w[-1] > 2.0
     truth = np.array([linear_state(x, Fm) for x in w])
     amp = np.array([linear_amplitude(x) for x in w])
-    # Points are accurate to the Newton step test (atol + rtol·|u| = 1e-9·(1 + |u|∞)).
-    np.testing.assert_allclose(br["u"][:, :2], truth, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(br["amp"], amp, rtol=0, atol=1e-8)
+    # Points are accurate to the Newton step test (atol + rtol·|u| = 1e-9·(1 + |u|∞)) in
+    # [s, ω̄]; compared at the point's own ω̄, an error δ in ω̄ shows up as (ds/dω̄)·δ where
+    # the branch is steep, so the bound carries the closed-form slope.
+    h = 1e-6
+    slope = np.array([(linear_state(x + h, Fm) - linear_state(x - h, Fm)) / (2 * h) for x in w])
+    amp_slope = np.array([(linear_amplitude(x + h) - linear_amplitude(x - h)) / (2 * h) for x in w])
+    newton = 1e-9 * (1 + np.max(np.abs(br["u"]), axis=1))
+    assert np.all(np.abs(br["u"][:, :2] - truth) <= 2 * newton[:, None] * (1 + np.abs(slope)))
+    assert np.all(np.abs(br["amp"] - amp) <= 2 * newton * (1 + np.abs(amp_slope)) + 1e-10)
     assert np.all(br["x_min"] > 1) and np.all(br["regime"] == hj.NO_IMPACT)
     # No folds: ω̄ increases monotonically along the branch and no fold is reported.
     assert np.all(br["tangent"][:, 2] > 0) and np.all(np.diff(w) > 0)
@@ -449,6 +455,16 @@ def test_reference_segments_are_physical(reference):
 # Brute-force sweeps: settings shared by all sweeps (one compilation per number of ω̄).
 SWEEP = dict(n_transient=200, n_record=16, samples_per_period=64, integrator=BASE_INTEGRATOR)
 N_FAST = 33
+SWEEP_STEP = 0.0025
+
+
+def grid_across(w0, fold, direction):
+    """N_FAST sweep frequencies from w0 in steps of SWEEP_STEP, shifted so that the fold lies
+    half a step from its neighbours: just past a fold the transient lingers near the fold's
+    ghost for a time ~ 1/√|ω̄ − ω̄_fold|, longer than the sweep's transient."""
+    sign = 1.0 if direction == "up" else -1.0
+    offset = (sign * (fold - w0)) % SWEEP_STEP - 0.5 * SWEEP_STEP
+    return w0 + sign * (offset + SWEEP_STEP * np.arange(N_FAST))
 
 
 def test_up_sweep_jumps_down_at_the_primary_resonance_fold(reference):
@@ -458,7 +474,7 @@ def test_up_sweep_jumps_down_at_the_primary_resonance_fold(reference):
     d = segment_at(segments, 0.76, kind_hi=FOLD)
     i = first_row(br, segments[d], 0.75, 0.79)
     w0 = br["u"][i, 2]
-    ws = w0 + 0.0025 * np.arange(N_FAST)
+    ws = grid_across(w0, segments[d]["hi"], "up")
     sw = sweep(reference_model(w0), ws, direction="up", y0=br["u"][i, :2], **SWEEP)
     assert np.all(sw.result == hj.RESULTS.successful)
     visited = check_sweep_follows_branch(sw, segments)
@@ -477,7 +493,7 @@ def test_down_sweep_jumps_up_at_the_lower_branch_fold(reference):
     e = segment_at(segments, 0.7, kind_hi=PERIOD_DOUBLING)
     i = first_row(br, segments[e], 0.615, 0.64)
     w0 = br["u"][i, 2]
-    ws = w0 - 0.0025 * np.arange(N_FAST)
+    ws = grid_across(w0, segments[e]["lo"], "down")
     sw = sweep(reference_model(w0), ws, direction="down", y0=br["u"][i, :2], **SWEEP)
     visited = check_sweep_follows_branch(sw, segments)
     d = segment_at(segments, 0.7, kind_hi=FOLD)

@@ -201,8 +201,9 @@ def test_peak_is_the_maximum_of_a_dense_branch_sampling(reference):
     k, w_star = reference.peak_index, reference.w
     a_star = float(reference.response.special.measures.amplitude[k])
     branch = reference.response.branch
-    n = int(branch.n)
-    i = int(np.argmin(np.abs(np.asarray(branch.u[:n, 2]) - (w_star - 1e-3))))
+    # start on the way up to the peak (the branch comes back down below it after the fold)
+    rows = int(reference.response.special.index[k])
+    i = int(np.argmin(np.abs(np.asarray(branch.u[:rows, 2]) - (w_star - 1e-3))))
     dense = curve(
         reference.gear,
         (float(branch.u[i, 2]), w_star + 8e-4),  # below the fold (ω̄ ≈ 0.8025)
