@@ -21,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._analysis import REGIME_NAMES
-from ._continuation import Continuation, continue_orbit
+from ._continuation import Continuation, advance, init
+from ._exported import exported
 from ._frc import _quiet_padding
 from ._linear import linear_state
 from ._params import GearParameters, Model
@@ -35,10 +36,24 @@ START_LINEAR, START_TRANSIENT, START_FAILED = "linear", "transient", "failed"
 POINT_COLUMNS = tuple(c for c in COLUMNS if c != "regime") + ("regime_code",)
 
 
-@functools.cache
-def batched_continuation():
-    """The compiled batch: vmap of continue_orbit over (model, start), shared settings."""
-    return eqx.filter_jit(jax.vmap(continue_orbit, in_axes=(0, 0, None, None)))
+_batched_init = eqx.filter_jit(jax.vmap(init, in_axes=(0, 0, None, None)))
+
+
+def batched_advance(state, cont: Continuation, max_evaluations):
+    """vmap of `advance` over a batch of continuation states, shared settings."""
+    return jax.vmap(advance, in_axes=(0, None, None))(state, cont, max_evaluations)
+
+
+# Export-cached (when the persistent cache is on): a fresh worker process skips tracing the
+# batched loop, which takes longer than loading its compiled code.
+_batched_advance = exported(batched_advance)
+
+
+def batched_continuation(models, starts, n_periods: int, cont: Continuation):
+    """The batched branches: vmap of the continuation over (model, start)."""
+    state = _batched_init(models, starts, n_periods, cont)
+    unlimited = jnp.asarray(jnp.iinfo(jnp.int32).max)
+    return _batched_advance(state, cont, unlimited).branch
 
 
 @functools.cache
@@ -67,7 +82,7 @@ def _run(models: list[Model], starts: list, size: int, n_periods: int, cont: Con
     stacked = stack(models + [models[-1]] * pad)
     s = jnp.stack([jnp.asarray(x, dtype=float) for x in starts + [starts[-1]] * pad])
     with _quiet_padding():
-        branches = batched_continuation()(stacked, s, n_periods, cont)
+        branches = batched_continuation(stacked, s, n_periods, cont)
     return jax.tree.map(lambda x: np.array(x[: len(models)]), branches)
 
 
