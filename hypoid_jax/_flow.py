@@ -77,8 +77,15 @@ class Flow(eqx.Module):
 
 
 def _rk_step(integrator, t0, t1, y0, args):
-    """One real step of the solver from t0 to t1 (either direction)."""
+    """One real step of the solver from t0 to t1 (either direction).
+
+    These few steps (landing on a switch, locating extremes) take diffrax's rolled Dopri8
+    rather than the unrolled copy: the same method, and each call site compiles to a
+    fraction of the code.
+    """
     solver = integrator.solver
+    if isinstance(solver, UnrolledDopri8):
+        solver = diffrax.Dopri8(scan_kind="lax")
     state = solver.init(_TERM, t0, t1, y0, args)
     y1, _, _, _, _ = solver.step(_TERM, t0, t1, y0, args, state, made_jump=False)
     return y1
