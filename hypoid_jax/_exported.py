@@ -68,7 +68,10 @@ class exported:
         if call is False:
             return self.jitted(*args)
         state_dynamic, state_static = eqx.partition(args[0], eqx.is_array)
-        out = call(*leaves)
+        # Commit every input to the default device, as the outputs of `call` are: a fresh
+        # (uncommitted) state and a returned (committed) one would otherwise lower to two
+        # modules and compile twice.
+        out = call(*jax.device_put(leaves, jax.devices()[0]))
         return eqx.combine(jax.tree.unflatten(jax.tree.structure(state_dynamic), out), state_static)
 
     def _load_or_export(self, directory, key, leaves, treedef, static):

@@ -36,3 +36,39 @@ def test_second_process_uses_the_exported_module(tmp_path):
     assert first.shape == second.shape and first.size > 3
     for name in ("w", "amplitude", "x_max", "x_min"):
         np.testing.assert_array_equal(first[name], second[name])
+
+
+def test_a_fresh_and_a_returned_state_share_one_compilation():
+    """The export path commits its inputs, so the loop state the caller builds and the one
+    the exported call returns lower to one module (they used to compile twice, ~6 s each)."""
+    import jax
+    import jax.numpy as jnp
+    from jax._src import monitoring
+    from jax._src.dispatch import BACKEND_COMPILE_EVENT
+
+    import hypoid_jax as hj
+    from hypoid_jax import _frc
+    from hypoid_jax._linear import linear_state
+
+    if (
+        _frc._advance.__class__.__name__ != "exported"
+        or not jax.config.jax_enable_compilation_cache
+    ):
+        pytest.skip("the export path is on only with the persistent compilation cache")
+    model = hj.reference_gear().to_model(1.0)
+    cont = _frc.make_continuation({"capacity": 32}, 1.0, 1.02)
+    state = _frc._normalised(_frc._init(model, linear_state(model), 1, cont))
+    steps = jnp.asarray(np.int64(4))
+    state = _frc._advance(state, cont, steps)
+    compiles = []
+
+    def listen(event, duration, **_):
+        if event == BACKEND_COMPILE_EVENT:
+            compiles.append(duration)
+
+    monitoring.register_event_duration_secs_listener(listen)
+    try:
+        _frc._advance(state, cont, steps)
+    finally:
+        monitoring.unregister_event_duration_listener(listen)
+    assert compiles == []
