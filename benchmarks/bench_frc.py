@@ -15,7 +15,10 @@ grazing, peaks) detected and refined. Measured in one run:
 - the first call in a fresh process (import, build, compile, run: what a user waits for),
   without and with JAX's persistent compilation cache (EQX_ON_ERROR=nan, a temporary
   jax_compilation_cache_dir, jax_persistent_cache_min_compile_time_secs=0): cache off, cache
-  cold (first process fills it), cache warm (a second process reads it).
+  cold (first process fills it), cache warm (a second process reads it); once for the
+  benchmarked function above (traced in every process) and once for the public
+  `frequency_response` (start included; its loop is export-cached, so a warm cache skips
+  tracing).
 
 Nothing is asserted; numbers go to stdout.
 
@@ -182,10 +185,35 @@ print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc, frc_cpu=c
 """
 
 
-def fresh_process(cache_dir: str | None) -> dict:
+# The same through the public API (what the CLI and a notebook call): frequency_response
+# starts from the closed-form linear state and runs the export-cached loop.
+_CHILD_API = r"""
+import json, sys, time
+t0, c0 = time.perf_counter(), time.process_time()
+import jax
+jax.config.update("jax_enable_x64", True)
+cache = sys.argv[1]
+if cache:
+    jax.config.update("jax_compilation_cache_dir", cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+sys.path.insert(0, sys.argv[2])
+import bench_frc as b
+import hypoid_jax as hj
+t_import = time.perf_counter() - t0
+t1, c1 = time.perf_counter(), time.process_time()
+r = hj.frequency_response(hj.reference_gear(), *b.W_RANGE, progress=False)
+t_frc, c_frc = time.perf_counter() - t1, time.process_time() - c1
+print(json.dumps(dict(import_s=t_import, start_s=0.0, frc_s=t_frc, frc_cpu=c_frc,
+                      total_s=time.perf_counter() - t0, total_cpu=time.process_time() - c0,
+                      points=r.n_points)))
+"""
+
+
+def fresh_process(cache_dir: str | None, child: str = _CHILD) -> dict:
     env = dict(os.environ, EQX_ON_ERROR="nan")
     out = subprocess.run(
-        [sys.executable, "-c", _CHILD, cache_dir or "", os.path.dirname(os.path.abspath(__file__))],
+        [sys.executable, "-c", child, cache_dir or "", os.path.dirname(os.path.abspath(__file__))],
         env=env,
         capture_output=True,
         text=True,
@@ -256,18 +284,22 @@ def main(argv=None):
             gap = np.max(np.abs(r["fold_w"] - j["fold_w"]))
             rows.append(("SciPy fold brackets vs JAX refined folds", f"{gap:.1e}", "max |Δω̄|"))
     if not args.no_fresh:
-        with tempfile.TemporaryDirectory() as cache:
-            off = fresh_process(None)
-            cold = fresh_process(cache)
-            warm = fresh_process(cache)
-        for name, f in (("cache off", off), ("cache cold", cold), ("cache warm", warm)):
+        runs = []
+        for label, child in (("first curve", _CHILD), ("frequency_response", _CHILD_API)):
+            with tempfile.TemporaryDirectory() as cache:
+                runs += [
+                    (f"cache off: {label}", fresh_process(None, child)),
+                    (f"cache cold: {label}", fresh_process(cache, child)),
+                    (f"cache warm: {label}", fresh_process(cache, child)),
+                ]
+        for name, f in runs:
+            start = f", start orbit {f['start_s']:.2f} s" if f["start_s"] else ""
             rows.append(
                 (
-                    f"fresh process, {name}: first curve",
+                    f"fresh process, {name}",
                     f"{f['frc_s']:.2f} s",
-                    f"CPU {f['frc_cpu']:.2f} s; import {f['import_s']:.1f} s, start orbit"
-                    f" {f['start_s']:.2f} s, whole process {f['total_s']:.1f} s"
-                    f" (CPU {f['total_cpu']:.1f} s)",
+                    f"CPU {f['frc_cpu']:.2f} s; import {f['import_s']:.1f} s{start},"
+                    f" whole process {f['total_s']:.1f} s (CPU {f['total_cpu']:.1f} s)",
                 )
             )
     width = max(len(a) for a, _, _ in rows)

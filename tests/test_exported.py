@@ -38,7 +38,7 @@ def test_second_process_uses_the_exported_module(tmp_path):
         np.testing.assert_array_equal(first[name], second[name])
 
 
-def test_a_fresh_and_a_returned_state_share_one_compilation():
+def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
     """The export path commits its inputs, so the loop state the caller builds and the one
     the exported call returns lower to one module (they used to compile twice, ~6 s each)."""
     import jax
@@ -50,25 +50,33 @@ def test_a_fresh_and_a_returned_state_share_one_compilation():
     from hypoid_jax import _frc
     from hypoid_jax._linear import linear_state
 
-    if (
-        _frc._advance.__class__.__name__ != "exported"
-        or not jax.config.jax_enable_compilation_cache
-    ):
-        pytest.skip("the export path is on only with the persistent compilation cache")
-    model = hj.reference_gear().to_model(1.0)
-    cont = _frc.make_continuation({"capacity": 32}, 1.0, 1.02)
-    state = _frc._normalised(_frc._init(model, linear_state(model), 1, cont))
-    steps = jnp.asarray(np.int64(4))
-    state = _frc._advance(state, cont, steps)
+    # The export path is on only with the persistent cache (which in-process CLI tests with
+    # --no-cache may have switched off): switch it on here, and back afterwards.
+    saved = {
+        k: getattr(jax.config, k)
+        for k in ("jax_enable_compilation_cache", "jax_compilation_cache_dir")
+    }
+    jax.config.update("jax_enable_compilation_cache", True)
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
     compiles = []
 
     def listen(event, duration, **_):
         if event == BACKEND_COMPILE_EVENT:
             compiles.append(duration)
 
-    monitoring.register_event_duration_secs_listener(listen)
     try:
-        _frc._advance(state, cont, steps)
+        model = hj.reference_gear().to_model(1.0)
+        cont = _frc.make_continuation({"capacity": 32}, 1.0, 1.02)
+        state = _frc._normalised(_frc._init(model, linear_state(model), 1, cont))
+        steps = jnp.asarray(np.int64(4))
+        state = _frc._advance(state, cont, steps)
+        assert list(tmp_path.rglob("*.jaxexport")), "the export path was not taken"
+        monitoring.register_event_duration_secs_listener(listen)
+        try:
+            _frc._advance(state, cont, steps)
+        finally:
+            monitoring.unregister_event_duration_listener(listen)
     finally:
-        monitoring.unregister_event_duration_listener(listen)
+        for k, v in saved.items():
+            jax.config.update(k, v)
     assert compiles == []
