@@ -157,7 +157,8 @@ def measure_scipy(s0) -> dict:
 
 
 # -- a fresh process: import, build, compile and run once ----------------------------------
-_CHILD = r"""
+# argv: cache directory ("" = cache off), this folder. Each child prints one JSON line.
+_CHILD_HEAD = r"""
 import json, sys, time
 t0, c0 = time.perf_counter(), time.process_time()
 import jax
@@ -171,6 +172,17 @@ sys.path.insert(0, sys.argv[2])
 import bench_frc as b
 import hypoid_jax as hj
 t_import = time.perf_counter() - t0
+"""
+_CHILD_TAIL = r"""
+t_frc, c_frc = time.perf_counter() - t1, time.process_time() - c1
+print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc, frc_cpu=c_frc,
+                      total_s=time.perf_counter() - t0, total_cpu=time.process_time() - c0,
+                      points=points)))
+"""
+# The benchmarked function (traced in every process), after a transient start.
+_CHILD = (
+    _CHILD_HEAD
+    + r"""
 model = hj.reference_gear().to_model(b.W_RANGE[0])
 cont = b.settings()
 s = b._blocked(b.start_state(model, cont.integrator))
@@ -178,36 +190,21 @@ t_start = time.perf_counter() - t0 - t_import
 import equinox as eqx
 t1, c1 = time.perf_counter(), time.process_time()
 branch, sp = b._blocked(eqx.filter_jit(b.frc)(model, s, cont))
-t_frc, c_frc = time.perf_counter() - t1, time.process_time() - c1
-print(json.dumps(dict(import_s=t_import, start_s=t_start, frc_s=t_frc, frc_cpu=c_frc,
-                      total_s=time.perf_counter() - t0, total_cpu=time.process_time() - c0,
-                      points=int(branch.n))))
+points = int(branch.n)
 """
-
-
-# The same through the public API (what the CLI and a notebook call): frequency_response
-# starts from the closed-form linear state and runs the export-cached loop.
-_CHILD_API = r"""
-import json, sys, time
-t0, c0 = time.perf_counter(), time.process_time()
-import jax
-jax.config.update("jax_enable_x64", True)
-cache = sys.argv[1]
-if cache:
-    jax.config.update("jax_compilation_cache_dir", cache)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
-sys.path.insert(0, sys.argv[2])
-import bench_frc as b
-import hypoid_jax as hj
-t_import = time.perf_counter() - t0
+    + _CHILD_TAIL
+)
+# The public API (what the CLI and a notebook call): frequency_response starts from the
+# closed-form linear state and runs the export-cached loop.
+_CHILD_API = (
+    _CHILD_HEAD
+    + r"""
+t_start = 0.0
 t1, c1 = time.perf_counter(), time.process_time()
-r = hj.frequency_response(hj.reference_gear(), *b.W_RANGE, progress=False)
-t_frc, c_frc = time.perf_counter() - t1, time.process_time() - c1
-print(json.dumps(dict(import_s=t_import, start_s=0.0, frc_s=t_frc, frc_cpu=c_frc,
-                      total_s=time.perf_counter() - t0, total_cpu=time.process_time() - c0,
-                      points=r.n_points)))
+points = hj.frequency_response(hj.reference_gear(), *b.W_RANGE, progress=False).n_points
 """
+    + _CHILD_TAIL
+)
 
 
 def fresh_process(cache_dir: str | None, child: str = _CHILD) -> dict:
