@@ -44,6 +44,7 @@ from ._results import RESULTS
 from ._shooting import floquet_multipliers
 
 CONTINUE, REFINE = 0, 1
+_FULL_EVALUATION_STEP = 1e-4  # an update this small leaves the next iterate within ~1e-8
 
 
 def _parse_parameter(name: str):
@@ -89,6 +90,9 @@ class Continuation(eqx.Module):
         refine_max_iter: Illinois iteration cap per special point.
         samples_per_period: orbit samples per forcing period for the measures (static).
         integrator: the period-map settings.
+        lazy_measures: sample the orbit only at Newton iterates that may be the converged
+            one (static). Saves ~1/3 of a curve's time; under `jax.vmap` both kinds of
+            evaluation run for every member, so batched runs should turn it off.
     """
 
     parameter: str = eqx.field(static=True, default="w")
@@ -108,6 +112,7 @@ class Continuation(eqx.Module):
     refine_max_iter: int = 40
     samples_per_period: int = eqx.field(static=True, default=64)
     integrator: Integrator = Integrator()
+    lazy_measures: bool = eqx.field(static=True, default=True)
 
 
 class Evaluation(eqx.Module):
@@ -137,6 +142,20 @@ def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
     (jac, amplitude_gradient), (flow, measures) = jax.jacfwd(defect, has_aux=True)(u)
     ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(jac))
     return Evaluation(flow.y - u[:2], jac, measures, amplitude_gradient, ok)
+
+
+def evaluate_defect(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
+    """G and ∂G/∂u only (no orbit samples, placeholder measures): a Newton iterate that
+    cannot be the converged point needs nothing else."""
+
+    def defect(u_):
+        m = set_parameter(model, cont.parameter, u_[2])
+        flow = segmented_flow(m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator)
+        return flow.y - u_[:2], flow
+
+    jac, flow = jax.jacfwd(defect, has_aux=True)(u)
+    ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(jac))
+    return Evaluation(flow.y - u[:2], jac, Measures.placeholder(), jnp.zeros(3), ok)
 
 
 def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Float[Array, " 3"]:
@@ -213,6 +232,7 @@ class ContinuationState(eqx.Module):
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " 3"]
     newton_k: Int[Array, ""]
+    last_step: Float[Array, ""]  # max |Δu| of the last Newton update (inf at a restart)
     pending: Bool[Array, " K"]  # kinds still to refine in the current bracket
     kind: Int[Array, ""]
     illinois: Illinois
@@ -378,6 +398,7 @@ def init(
         eta=jnp.zeros(()),
         u_iter=u0,
         newton_k=jnp.zeros((), int),
+        last_step=jnp.asarray(jnp.inf),
         pending=jnp.zeros(N_KINDS, bool),
         kind=jnp.zeros((), int),
         illinois=Illinois.start(*(jnp.zeros(()),) * 5),
@@ -394,13 +415,28 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     model, n_periods = branch.model, branch.n_periods
     base = state.base
     target = base.u + state.eta * base.tangent
-    ev = evaluate(model, state.u_iter, n_periods, cont)
+    if cont.lazy_measures:
+        # Quadratic convergence: after an update of size d the next is ~d², so only an
+        # iterate after a small update (or a refinement trial's first, whose interpolated
+        # start is often converged already) can be accepted and needs the orbit sampled.
+        full = (state.last_step <= _FULL_EVALUATION_STEP) | (
+            (state.mode == REFINE) & (state.newton_k == 0)
+        )
+        ev = lax.cond(
+            full,
+            lambda u: evaluate(model, u, n_periods, cont),
+            lambda u: evaluate_defect(model, u, n_periods, cont),
+            state.u_iter,
+        )
+    else:
+        full = jnp.asarray(True)
+        ev = evaluate(model, state.u_iter, n_periods, cont)
     augmented = jnp.concatenate([ev.jacobian, base.tangent[None, :]], axis=0)
     residual = jnp.concatenate([ev.defect, (base.tangent @ (state.u_iter - target))[None]])
     du = jnp.linalg.solve(augmented, residual)
     finite = ev.ok & jnp.all(jnp.isfinite(du))
     small = jnp.max(jnp.abs(du)) <= cont.atol + cont.rtol * jnp.max(jnp.abs(state.u_iter))
-    converged = finite & small
+    converged = finite & small & full
     failed = ~converged & (~finite | (state.newton_k >= cont.max_steps))
     iterate = ~converged & ~failed
     point = _converged_point(
@@ -485,6 +521,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     second_node = jnp.where(keep_refining, _nodes(trial), _nodes(base))
     u_iter = jnp.where(restart, predict(base, eta, first_node, second_node), state.u_iter - du)
     newton_k = jnp.where(restart, 0, state.newton_k + iterate.astype(int))
+    last_step = jnp.where(restart, jnp.inf, jnp.max(jnp.abs(du)))
 
     lo, hi = cont.bounds
     out_of_range = move & ((base.u[2] < lo) | (base.u[2] > hi))
@@ -508,6 +545,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         eta=eta,
         u_iter=u_iter,
         newton_k=newton_k,
+        last_step=last_step,
         pending=pending,
         kind=jnp.where(new_bracket, next_kind, state.kind),
         illinois=illinois,

@@ -164,6 +164,10 @@ def _check(cont: Continuation) -> None:
         number(name)
     count("capacity", 2)
     count("samples_per_period", 8)
+    if not isinstance(cont.lazy_measures, bool):
+        raise ContinuationSettingError(
+            "lazy_measures", f"must be true or false, got {cont.lazy_measures!r}"
+        )
     for name in ("special_capacity", "max_steps", "newton_fast", "newton_slow"):
         if hasattr(cont, name):
             count(name, 1)

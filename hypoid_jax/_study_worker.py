@@ -12,6 +12,7 @@ a study shares one compilation.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 
@@ -50,7 +51,10 @@ _batched_advance = exported(batched_advance)
 
 
 def batched_continuation(models, starts, n_periods: int, cont: Continuation):
-    """The batched branches: vmap of the continuation over (model, start)."""
+    """The batched branches: vmap of the continuation over (model, start).
+
+    Lazy measures are off: under vmap the two kinds of evaluation would both run."""
+    cont = dataclasses.replace(cont, lazy_measures=False)
     state = _batched_init(models, starts, n_periods, cont)
     unlimited = jnp.asarray(jnp.iinfo(jnp.int32).max)
     return _batched_advance(state, cont, unlimited).branch

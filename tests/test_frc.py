@@ -167,6 +167,7 @@ def test_start_failure_is_a_clear_error(monkeypatch):
         ({"continuation": {"bounds": (0.1, 1.0)}}, "give it as w_min/w_max"),
         ({"continuation": {"ds": -0.1}}, "ds: must be > 0"),
         ({"continuation": {"capacity": 2.5}}, "capacity: must be an integer"),
+        ({"continuation": {"lazy_measures": "yes"}}, "lazy_measures: must be true or false"),
         ({"continuation": hj.Continuation(bounds=(0.1, 0.5))}, "conflict"),
         ({"chunk": 0}, "chunk"),
         ({"start": [1.0]}, "start"),
