@@ -22,7 +22,7 @@ grazing, peaks) detected and refined. Measured in one run:
 
 Nothing is asserted; numbers go to stdout.
 
-    python benchmarks/bench_frc.py [--reps 3] [--no-scipy] [--no-fresh]
+    python benchmarks/bench_frc.py [--reps 3] [--no-scipy] [--no-fresh] [--lazy]
 
 Needs SciPy (the optional test dependency).
 """
@@ -58,6 +58,8 @@ except ImportError:  # older engine layout
 W_RANGE = (0.2, 2.0)
 ODE_RTOL, ODE_ATOL, NEWTON_TOL = 1e-10, 1e-12, 1e-9
 DS, DS_MAX, CAPACITY = 0.02, 0.15, 512
+# --lazy: Continuation(lazy_measures=True), passed on to the fresh processes by the environment
+LAZY = os.environ.get("HYPOID_BENCH_LAZY") == "1"
 
 
 def settings() -> Continuation:
@@ -70,6 +72,7 @@ def settings() -> Continuation:
         rtol=jnp.asarray(NEWTON_TOL),
         atol=jnp.asarray(NEWTON_TOL),
         integrator=integrator,
+        lazy_measures=LAZY,
     )
 
 
@@ -201,7 +204,9 @@ _CHILD_API = (
     + r"""
 t_start = 0.0
 t1, c1 = time.perf_counter(), time.process_time()
-points = hj.frequency_response(hj.reference_gear(), *b.W_RANGE, progress=False).n_points
+points = hj.frequency_response(
+    hj.reference_gear(), *b.W_RANGE, continuation={"lazy_measures": b.LAZY}, progress=False
+).n_points
 """
     + _CHILD_TAIL
 )
@@ -224,7 +229,14 @@ def main(argv=None):
     parser.add_argument("--reps", type=int, default=3, help="warm JAX calls timed (best)")
     parser.add_argument("--no-scipy", action="store_true", help="skip the SciPy continuation")
     parser.add_argument("--no-fresh", action="store_true", help="skip the fresh processes")
+    parser.add_argument(
+        "--lazy", action="store_true", help="Continuation(lazy_measures=True) everywhere"
+    )
     args = parser.parse_args(argv)
+    if args.lazy:
+        global LAZY
+        LAZY = True
+        os.environ["HYPOID_BENCH_LAZY"] = "1"
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(
@@ -233,7 +245,7 @@ def main(argv=None):
     )
     print(
         f"curve: reference set, ω̄ {W_RANGE[0]} → {W_RANGE[1]}, ds {DS}, ds_max {DS_MAX},"
-        f" ODE rtol {ODE_RTOL:g}, Newton {NEWTON_TOL:g}"
+        f" ODE rtol {ODE_RTOL:g}, Newton {NEWTON_TOL:g}, lazy_measures {LAZY}"
     )
     j = measure_jax(args.reps)
     rows = [

@@ -91,8 +91,9 @@ class Continuation(eqx.Module):
         samples_per_period: orbit samples per forcing period for the measures (static).
         integrator: the period-map settings.
         lazy_measures: sample the orbit only at Newton iterates that may be the converged
-            one (static). Saves ~1/3 of a curve's time; under `jax.vmap` both kinds of
-            evaluation run for every member, so batched runs should turn it off.
+            one (static). Measured on the reference curve: warm 0.37 s instead of ~0.44 s,
+            but a second copy of the integrator to compile (+2–3 s). Under `jax.vmap` both
+            kinds of evaluation would run for every member, so batches leave it off.
     """
 
     parameter: str = eqx.field(static=True, default="w")
@@ -112,7 +113,7 @@ class Continuation(eqx.Module):
     refine_max_iter: int = 40
     samples_per_period: int = eqx.field(static=True, default=64)
     integrator: Integrator = Integrator()
-    lazy_measures: bool = eqx.field(static=True, default=True)
+    lazy_measures: bool = eqx.field(static=True, default=False)
 
 
 class Evaluation(eqx.Module):

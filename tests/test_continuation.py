@@ -606,16 +606,16 @@ def test_vmap_over_parameter_sets_whole_curve():
 
 
 def test_lazy_measures_do_not_change_the_results(reference):
-    """Sampling the orbit only at iterates that may converge (the default) finds the same
-    special points (to 1e-8) as sampling at every iterate; the Newton paths, and so the
-    step sizes and points in between, differ slightly."""
+    """Sampling the orbit only at iterates that may converge (lazy_measures) finds the same
+    special points (to 1e-8) as sampling at every iterate (the default); the Newton paths,
+    and so the step sizes and points in between, differ slightly."""
     import dataclasses
 
     model = reference_model()
-    cont = dataclasses.replace(settings(*REF_RANGE), lazy_measures=False)
+    cont = dataclasses.replace(settings(*REF_RANGE), lazy_measures=True)
     b, sp = eqx.filter_jit(_branch)(model, _a(settled_state(model)), cont)  # its own compile
-    eager = as_numpy(b, sp)
-    assert eager["result"] == hj.RESULTS.successful and eager["sp_converged"].all()
-    np.testing.assert_array_equal(eager["sp_kind"], reference["sp_kind"])
-    np.testing.assert_allclose(eager["sp_u"], reference["sp_u"], rtol=0, atol=1e-8)
-    assert eager["n"] > 20 and abs(eager["n"] - reference["n"]) <= 0.2 * reference["n"]
+    lazy = as_numpy(b, sp)
+    assert lazy["result"] == hj.RESULTS.successful and lazy["sp_converged"].all()
+    np.testing.assert_array_equal(lazy["sp_kind"], reference["sp_kind"])
+    np.testing.assert_allclose(lazy["sp_u"], reference["sp_u"], rtol=0, atol=1e-8)
+    assert lazy["n"] > 20 and abs(lazy["n"] - reference["n"]) <= 0.2 * reference["n"]
