@@ -16,9 +16,10 @@ special point):
                      is |c_left|² > 0 there and changes sign where the branch passes through
                      its period-n parent (c = 0) onto its own half-period-shifted copy (−c)
 
-The continuation loop refines each bracket along the arclength with the Illinois method
-(modified regula falsi); every trial is a converged orbit on the branch. This module holds
-the pieces that loop uses; it knows nothing of the loop itself.
+The continuation loop refines each bracket along the arclength by modified regula falsi
+(`Illinois`, with the Anderson–Björck scaling of the retained end); every trial is a
+converged orbit on the branch. This module holds the pieces that loop uses; it knows
+nothing of the loop itself.
 """
 
 import equinox as eqx
@@ -76,7 +77,10 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
 
 
 class Illinois(eqx.Module):
-    """Bracket [a, b] in arclength with test values fa, fb; b is the latest iterate."""
+    """Bracket [a, b] in arclength with test values fa, fb; b is the latest iterate.
+
+    Modified regula falsi: Illinois' bracketing, Anderson–Björck's scaling of the end kept
+    (measured on the reference curve: 757 → 726 evaluations against the fixed 1/2)."""
 
     a: Float[Array, ""]
     fa: Float[Array, ""]
