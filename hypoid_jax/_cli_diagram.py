@@ -33,7 +33,7 @@ import math
 import sys
 from collections.abc import Mapping
 
-from ._cli_frc import DEFAULT_RANGE, _period, add_frequency_range, continuation_table
+from ._cli_frc import _period, add_frequency_range, range_and_continuation
 
 DEFAULT_OUT = "diagram_out"
 _PARTS = ("sweeps", "isolas", "chaos")
@@ -147,24 +147,15 @@ def _is_number(v) -> bool:
 
 
 def run_diagram(args) -> int:
-    from ._config import ConfigError, load_problem
+    from ._config import load_problem
     from ._diagram import bifurcation_diagram
-    from ._frc import ContinuationSettingError, FrequencyResponseError, make_continuation
+    from ._frc import FrequencyResponseError
 
     problem = load_problem(args.config)
-    settings, bounds = continuation_table(problem.extra.get("continuation", {}))
     options = diagram_table(problem.extra.get("diagram", {}))
-    w_min = args.w_min if args.w_min is not None else bounds.get("w_min", DEFAULT_RANGE[0])
-    w_max = args.w_max if args.w_max is not None else bounds.get("w_max", DEFAULT_RANGE[1])
-    if not (w_min > 0 and w_min < w_max):
-        raise ConfigError(f"need 0 < w_min < w_max, got w_min={w_min:g}, w_max={w_max:g}")
     if args.max_period is not None:
         options["max_period"] = args.max_period
-    try:
-        cont = make_continuation(settings, w_min, w_max)
-    except ContinuationSettingError as e:
-        where = "config [continuation]" + (f".{e.key}" if e.key else "")
-        raise ConfigError(f"{where}: {e.detail}") from None
+    cont, w_min, w_max = range_and_continuation(problem, args)
     system = problem.gear if problem.gear is not None else problem.model(w_min)
     try:
         diagram = bifurcation_diagram(

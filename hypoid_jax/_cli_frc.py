@@ -119,16 +119,12 @@ def continuation_table(table: Mapping) -> tuple[dict, dict]:
     return settings, bounds
 
 
-def run_frc(args) -> int:
-    from ._config import ConfigError, load_problem
-    from ._frc import (
-        ContinuationSettingError,
-        FrequencyResponseError,
-        frequency_response,
-        make_continuation,
-    )
+def range_and_continuation(problem, args):
+    """(Continuation, w_min, w_max) from the config's [continuation] table and the
+    --w-min/--w-max arguments (the arguments win); ConfigError naming the key if bad."""
+    from ._config import ConfigError
+    from ._frc import ContinuationSettingError, make_continuation
 
-    problem = load_problem(args.config)
     settings, bounds = continuation_table(problem.extra.get("continuation", {}))
     w_min = args.w_min if args.w_min is not None else bounds.get("w_min", DEFAULT_RANGE[0])
     w_max = args.w_max if args.w_max is not None else bounds.get("w_max", DEFAULT_RANGE[1])
@@ -139,6 +135,15 @@ def run_frc(args) -> int:
     except ContinuationSettingError as e:
         where = "config [continuation]" + (f".{e.key}" if e.key else "")
         raise ConfigError(f"{where}: {e.detail}") from None
+    return cont, w_min, w_max
+
+
+def run_frc(args) -> int:
+    from ._config import load_problem
+    from ._frc import FrequencyResponseError, frequency_response
+
+    problem = load_problem(args.config)
+    cont, w_min, w_max = range_and_continuation(problem, args)
     system = problem.gear if problem.gear is not None else problem.model(w_min)
     try:
         response = frequency_response(

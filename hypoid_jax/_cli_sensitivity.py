@@ -15,7 +15,7 @@ gradients in physical units need a physical gear set).
 
 from __future__ import annotations
 
-from ._cli_frc import DEFAULT_RANGE, _frequency, continuation_table
+from ._cli_frc import _frequency, range_and_continuation
 
 UNITS = (
     "gradient: d(peak_amplitude_um)/d(parameter) per the unit in the parameter's name;"
@@ -67,7 +67,7 @@ def add_sensitivity(sub, common) -> None:
 def run_sensitivity(args) -> int:
     from ._config import ConfigError, load_problem
     from ._design import SensitivityError, design_sensitivity
-    from ._frc import ContinuationSettingError, FrequencyResponseError, make_continuation
+    from ._frc import FrequencyResponseError
     from .cli import write_json
 
     problem = load_problem(args.config)
@@ -76,16 +76,7 @@ def run_sensitivity(args) -> int:
             "needs a physical [gear] table (gradients are in physical units); the config"
             " has only a non-dimensional [model] table"
         )
-    settings, bounds = continuation_table(problem.extra.get("continuation", {}))
-    w_min = args.w_min if args.w_min is not None else bounds.get("w_min", DEFAULT_RANGE[0])
-    w_max = args.w_max if args.w_max is not None else bounds.get("w_max", DEFAULT_RANGE[1])
-    if not (w_min > 0 and w_min < w_max):
-        raise ConfigError(f"need 0 < w_min < w_max, got w_min={w_min:g}, w_max={w_max:g}")
-    try:
-        cont = make_continuation(settings, w_min, w_max)
-    except ContinuationSettingError as e:
-        where = "config [continuation]" + (f".{e.key}" if e.key else "")
-        raise ConfigError(f"{where}: {e.detail}") from None
+    cont, w_min, w_max = range_and_continuation(problem, args)
     head = {"source": problem.source, "range": [w_min, w_max], "near": args.near}
     try:
         d = design_sensitivity(
