@@ -160,3 +160,23 @@ def grazing_load(w) -> float:
         tol=1e-12,
     )
     return -float(best.fun)
+
+
+def run_notebook_small(path, tmp_path, monkeypatch, backend: str) -> list:
+    """Execute a notebook at test size (HYPOID_NOTEBOOK_SMALL=1) in a fresh kernel with the
+    given matplotlib backend; every output of its code cells, after checking none is an
+    error."""
+    import pytest
+
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    monkeypatch.setenv("HYPOID_NOTEBOOK_SMALL", "1")
+    monkeypatch.setenv("MPLBACKEND", backend)
+    nb = nbformat.read(path, as_version=4)
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
+    client.execute()
+    outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", [])]
+    assert not [o for o in outputs if o.get("output_type") == "error"]
+    return outputs

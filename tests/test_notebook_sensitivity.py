@@ -8,23 +8,15 @@ compilations with the same static settings (capacity 400).
 import re
 from pathlib import Path
 
-import pytest
+from helpers import run_notebook_small
 
 NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "sensitivity.ipynb"
 
 
 def test_sensitivity_notebook_runs_small(tmp_path, monkeypatch):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    monkeypatch.setenv("HYPOID_NOTEBOOK_SMALL", "1")
-    monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")  # figures out
-    nb = nbformat.read(NOTEBOOK, as_version=4)
-    client = nbclient.NotebookClient(
-        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
-    )
-    client.execute()
-    outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", [])]
-    assert not [o for o in outputs if o.get("output_type") == "error"]
+    # inline backend: the figures come out as image/png outputs
+    backend = "module://matplotlib_inline.backend_inline"
+    outputs = run_notebook_small(NOTEBOOK, tmp_path, monkeypatch, backend)
     text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
     assert "Resonance peak: 71.3175 µm at ω̄ = 0.799218" in text
     (err,) = re.findall(r"best Richardson estimate: largest relative error (\S+)", text)
