@@ -7,11 +7,18 @@ grazing, peaks) detected and refined. Measured in one run:
 - JAX: compile time of the jitted continue_orbit + special_points (trace + lower + XLA
   compile) and, separately, the warm time of the compiled call (best of --reps, each ended
   by block_until_ready); its point and special-point counts;
-- the SciPy continuation of hypoid_jax.scipy_reference (DOP853 with variational and
-  ω̄-sensitivity equations, plain Newton) over the same range with the same step limits and
-  comparable tolerances (ODE rtol 1e-10, Newton 1e-9): its time and point count (it
-  brackets folds and stability changes between points but refines nothing);
-- the ratio SciPy / JAX warm, and per point;
+- the SciPy baseline doing the same job: hypoid_jax.scipy_reference.continuation (DOP853
+  with variational and ω̄-sensitivity equations, plain Newton, pseudo-arclength) over the
+  same range with the same step limits and comparable tolerances (ODE rtol 1e-10, Newton
+  1e-9), then refine_special_points on its branch: every fold and stability change between
+  its points refined by the same kind of regula falsi along the arclength, to the JAX run's
+  refine_tol in ω̄. Timed together (the "same job" time) and the continuation alone; its
+  point count and special points found (folds, stability changes);
+- the ratio SciPy same job / JAX warm, and per point (the JAX call also refines grazing
+  points and amplitude peaks, which SciPy does not look for);
+- the refined folds of the two codes (each JAX fold to the nearest SciPy fold, max |Δω̄|),
+  and likewise their stability changes (JAX period doublings, Neimark–Sacker and branch
+  points against SciPy's changes of max |μ| − 1 off folds);
 - the first call in a fresh process (import, build, compile, run: what a user waits for),
   without and with JAX's persistent compilation cache (EQX_ON_ERROR=nan, a temporary
   jax_compilation_cache_dir, jax_persistent_cache_min_compile_time_secs=0): cache off, cache
@@ -54,6 +61,15 @@ try:
     from hypoid_jax._continuation import special_points  # noqa: E402
 except ImportError:  # older engine layout
     from hypoid_jax._bifurcation import special_points  # noqa: E402
+from hypoid_jax._bifurcation import (  # noqa: E402
+    BRANCH_POINT,
+    FOLD,
+    NEIMARK_SACKER,
+    PERIOD_DOUBLING,
+)
+
+# the JAX kinds that are stability changes off folds (SciPy's "stability_change")
+STABILITY = (PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT)
 
 W_RANGE = (0.2, 2.0)
 ODE_RTOL, ODE_ATOL, NEWTON_TOL = 1e-10, 1e-12, 1e-9
@@ -118,11 +134,14 @@ def measure_jax(reps: int) -> dict:
         converged=bool(np.all(np.asarray(sp.converged[: int(sp.n)]))),
         result="successful" if branch.result == hj.RESULTS.successful else str(branch.result),
         s0=np.asarray(s),
-        fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == 0]),
+        fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == FOLD]),
+        stability_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[np.isin(kinds, STABILITY)]),
     )
 
 
-def measure_scipy(s0) -> dict:
+def measure_scipy(s0, w_tol: float) -> dict:
+    """The SciPy baseline doing the same job: the continuation, then every fold and stability
+    change between its points refined to |Δω̄| ≤ w_tol (timed separately and together)."""
     from hypoid_jax import scipy_reference as ref
 
     m = hj.reference_gear().to_model(W_RANGE[0])
@@ -133,30 +152,40 @@ def measure_scipy(s0) -> dict:
         np.stack([np.asarray(m.stiffness_amp), np.asarray(m.stiffness_phase)], -1),
         np.stack([np.asarray(m.ste_amp), np.asarray(m.ste_phase)], -1),
     )
+    ode = dict(rtol=ODE_RTOL, atol=ODE_ATOL)
     t0, c0 = time.perf_counter(), time.process_time()
     branch = ref.continuation(
-        p,
-        s0,
-        W_RANGE[1],
-        ds=DS,
-        ds_max=DS_MAX,
-        max_points=CAPACITY,
-        tol=NEWTON_TOL,
-        rtol=ODE_RTOL,
-        atol=ODE_ATOL,
+        p, s0, W_RANGE[1], ds=DS, ds_max=DS_MAX, max_points=CAPACITY, tol=NEWTON_TOL, **ode
     )
+    cont_s, cont_cpu = time.perf_counter() - t0, time.process_time() - c0
+    special = ref.refine_special_points(p, branch, tol=NEWTON_TOL, w_tol=w_tol, **ode)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
-    w = np.array([b.w for b in branch])
-    turns = np.nonzero(np.diff(np.sign(np.diff(w))) != 0)[0] + 1  # ω̄ turns: folds bracketed
+
+    def of(kind):
+        return np.sort([sp.w for sp in special if sp.kind == kind])
+
     return dict(
         seconds=seconds,
         cpu=cpu,
+        continuation_s=cont_s,
+        continuation_cpu=cont_cpu,
         points=len(branch),
-        w_end=float(w[-1]),
-        folds=int(turns.size),
-        fold_w=np.sort(w[turns]),
-        stability_changes=int(np.sum(np.diff([b.stable for b in branch]) != 0)),
+        w_end=branch[-1].w,
+        special=len(special),
+        converged=all(sp.converged for sp in special),
+        trials=sum(sp.iterations for sp in special),
+        fold_w=of("fold"),
+        stability_w=of("stability_change"),
     )
+
+
+def nearest_gap(jax_w, scipy_w) -> float:
+    """max over the JAX points of |Δω̄| to the nearest SciPy point (inf if SciPy has none)."""
+    if not len(jax_w):
+        return 0.0
+    if not len(scipy_w):
+        return np.inf
+    return float(np.max(np.min(np.abs(np.subtract.outer(jax_w, scipy_w)), axis=1)))
 
 
 # -- a fresh process: import, build, compile and run once ----------------------------------
@@ -263,35 +292,51 @@ def main(argv=None):
         ("JAX warm per point", f"{j['warm_s'] / j['points'] * 1e3:.1f} ms", ""),
     ]
     if not args.no_scipy:
-        r = measure_scipy(j["s0"])
+        r = measure_scipy(j["s0"], float(settings().refine_tol))
+        job = f"includes refinement of {r['special']} special points"
         rows += [
             (
-                "SciPy continuation (no refinement)",
-                f"{r['seconds']:.1f} s",
-                f"CPU {r['cpu']:.1f} s; {r['points']} points to ω̄ = {r['w_end']:.3f},"
-                f" {r['folds']} ω̄ turns"
-                f" (folds), {r['stability_changes']} stability changes",
+                "SciPy continuation alone",
+                f"{r['continuation_s']:.1f} s",
+                f"CPU {r['continuation_cpu']:.1f} s; {r['points']} points to ω̄ = {r['w_end']:.3f}",
             ),
-            ("SciPy per point", f"{r['seconds'] / r['points'] * 1e3:.0f} ms", ""),
+            (
+                "SciPy same job (continuation + refinement)",
+                f"{r['seconds']:.1f} s",
+                f"CPU {r['cpu']:.1f} s; {r['special']} special points"
+                f" ({r['fold_w'].size} folds, {r['stability_w'].size} stability changes),"
+                f" {r['trials']} trials, all refined: {r['converged']}",
+            ),
+            ("SciPy same job per point", f"{r['seconds'] / r['points'] * 1e3:.0f} ms", job),
             (
                 "ratio SciPy / JAX warm (whole curve)",
                 f"{r['seconds'] / j['warm_s']:.1f}×",
-                f"CPU {r['cpu'] / j['warm_cpu']:.1f}×",
+                f"CPU {r['cpu'] / j['warm_cpu']:.1f}×; SciPy {job}",
             ),
             (
                 "ratio SciPy / JAX per point",
                 f"{(r['seconds'] / r['points']) / (j['warm_s'] / j['points']):.1f}×",
-                "",
+                f"SciPy {job}",
             ),
             (
                 "ratio SciPy / (JAX compile + warm)",
                 f"{r['seconds'] / (j['compile_s'] + j['warm_s']):.1f}×",
-                "",
+                f"SciPy {job}",
+            ),
+            (
+                "SciPy refined folds vs JAX refined folds",
+                f"{nearest_gap(j['fold_w'], r['fold_w']):.1e}",
+                f"max |Δω̄| (each JAX fold to the nearest SciPy fold); folds: JAX"
+                f" {j['fold_w'].size}, SciPy {r['fold_w'].size}",
+            ),
+            (
+                "SciPy vs JAX refined stability changes",
+                f"{nearest_gap(j['stability_w'], r['stability_w']):.1e}",
+                f"max |Δω̄| (JAX period doublings, Neimark–Sacker and branch points to the"
+                f" nearest SciPy stability change); JAX {j['stability_w'].size},"
+                f" SciPy {r['stability_w'].size}",
             ),
         ]
-        if r["folds"] == j["folds"]:
-            gap = np.max(np.abs(r["fold_w"] - j["fold_w"]))
-            rows.append(("SciPy fold brackets vs JAX refined folds", f"{gap:.1e}", "max |Δω̄|"))
     if not args.no_fresh:
         runs = []
         for label, child in (("first curve", _CHILD), ("frequency_response", _CHILD_API)):

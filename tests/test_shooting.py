@@ -1,6 +1,7 @@
 """Shooting orbits against closed forms, the divergence identity, the SciPy reference and
 long transients, in every contact regime."""
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -21,6 +22,13 @@ from helpers import (
 from scipy.linalg import expm
 
 import hypoid_jax as hj
+from hypoid_jax._bifurcation import FOLD
+from hypoid_jax._continuation import Continuation, continue_orbit
+
+try:  # special points are computed inside the continuation loop in the current engine
+    from hypoid_jax._continuation import special_points
+except ImportError:  # pragma: no cover - older engine layout
+    from hypoid_jax._bifurcation import special_points
 
 
 def _switch_log(orbit):
@@ -197,3 +205,50 @@ def test_scipy_continuation_turns_at_a_fold_where_a_multiplier_passes_one():
     lead = np.array([b.multipliers[0].real for b in branch])
     assert lead[turn - 1] < 1 < lead[turn + 1] or lead[turn - 1] > 1 > lead[turn + 1]
     assert all(abs(b.multipliers[0].imag) < 1e-12 for b in branch[turn - 1 : turn + 2])
+
+
+def _jax_branch(model, s, cont):
+    b = continue_orbit(model, s, 1, cont)
+    return b, special_points(b, cont)
+
+
+jax_branch = eqx.filter_jit(eqx.debug.assert_max_traces(_jax_branch, max_traces=1))
+
+
+def test_scipy_refined_fold_is_the_jax_fold():
+    """Reference set, the fold of the double-sided resonance (ω̄ ≈ 0.8025): the SciPy
+    baseline's refined fold is the JAX engine's refined fold, the tangent (the null vector
+    of [Φ − I, ∂G/∂ω̄] by SVD) has no ω̄ component there and the leading multiplier is +1;
+    the multiplier's passage through +1 is the fold, not a second special point."""
+    w0, s0 = 0.8022, [0.10919973, 2.72596646]  # on the branch, ~0.12 of arclength before it
+    p = to_ref(reference_model(w0))
+    branch = ref.continuation(p, s0, 0.9, ds=0.05, ds_max=0.05, max_points=5)
+    special = ref.refine_special_points(p, branch, w_tol=1e-9)
+    assert [sp.kind for sp in special] == ["fold"]
+    fold = special[0]
+    assert fold.converged and fold.iterations <= 10
+    a, b = branch[fold.index - 1], branch[fold.index]
+    assert a.tangent[2] > 0 > b.tangent[2]
+    _, jac, _ = ref._augmented(p, np.array([*fold.s, fold.w]), 1, {})
+    null = np.linalg.svd(jac)[2][-1]
+    assert abs(null[2]) <= 1e-6
+    assert abs(fold.multipliers[0] - 1) <= 1e-6
+
+    cont = Continuation(
+        bounds=(jnp.asarray(0.8), jnp.asarray(0.81)),
+        ds=jnp.asarray(0.02),
+        ds_max=jnp.asarray(0.05),
+        capacity=32,
+        special_capacity=8,
+        rtol=jnp.asarray(1e-10),
+        atol=jnp.asarray(1e-10),
+        refine_tol=jnp.asarray(1e-10),
+        integrator=TIGHT,
+    )
+    jb, jsp = jax_branch(reference_model(w0), jnp.asarray(s0), cont)
+    assert jb.result == hj.RESULTS.successful
+    k = int(jsp.n)
+    kinds, u = np.asarray(jsp.kind[:k]), np.asarray(jsp.u[:k])
+    assert kinds.tolist() == [FOLD] and bool(jsp.converged[0])
+    assert abs(fold.w - u[0, 2]) <= 1e-6
+    np.testing.assert_allclose(fold.s, u[0, :2], rtol=0, atol=1e-5)
