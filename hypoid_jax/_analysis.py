@@ -5,14 +5,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float, Int
 
-from ._flow import Flow, Integrator, newton_along_orbit, sample_phases, sampled_period
-from ._model import BACK, SEPARATED, acceleration, mesh_force, region_backlash, region_of
+from ._flow import Flow, Integrator, newton_along_orbit, segmented_flow
+from ._model import BACK, SEPARATED, phase_field, region_backlash, region_of
+from ._orbit_statistics import FORCE_MAX, N_HARMONICS, X_MAX, X_MIN, OrbitStatistics
 from ._params import GearParameters, Model
 
 NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
 REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
-N_HARMONICS = 8
-_EXTREMUM_NEWTON_STEPS = 2  # from the nearest sample; X is stationary, so θ errors are 2nd order
+_EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best step end; the value is stationary
 
 
 class Measures(eqx.Module):
@@ -21,13 +21,15 @@ class Measures(eqx.Module):
     Attributes:
         x_max, x_min: extremes of X, located on the orbit (X' = 0) with real solver steps.
         amplitude: (x_max − x_min)/2.
-        mean, rms: mean of X and RMS of X about its mean.
+        mean, rms: mean of X and RMS of X about its mean (integrals over the orbit).
         force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b);
-            the maximum is located on the orbit (dF/dθ = 0), the minimum is a sample minimum.
-        accel_max: max |X''| (d²X/dτ²), the gear-body acceleration (noise proxy).
+            the maximum is located on the orbit (dF/dθ = 0), the minimum is the smallest at
+            the solver's step ends.
+        accel_max: max |X''| (d²X/dτ²) at the solver's step ends, the gear-body acceleration
+            (noise proxy).
         regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
-            mean).
+            mean; Fourier integrals over the orbit).
         first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
             n-period orbit: for n ≥ 2 the lowest subharmonic, which changes sign (relative
             to a neighbour) where a period-doubled branch passes through its parent.
@@ -66,98 +68,89 @@ def contact_regime(flow: Flow) -> Int[Array, ""]:
     return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
 
 
-def _refine_on_orbit(model, integrator, theta, samples, k, residual):
-    """State at a root of `residual` near sample k: Newton with real solver steps."""
-    h = theta[1] - theta[0]
-    args = (model, region_of(samples[k]))
+def _along_flow(fn, args):
+    """(t, y) ↦ d fn/dθ along the flow of one contact region (a JVP in the flow direction)."""
+
+    def derivative(t, y):
+        return jax.jvp(fn, (t, y), (jnp.ones_like(t), phase_field(t, y, args)))[1]
+
+    return derivative
+
+
+def _stationary_point(model, integrator, t, y, lo, hi, fn):
+    """State where d fn/dθ = 0 in [lo, hi], from a candidate (t, y): Newton with real solver
+    steps on the root's quadratic Taylor model (exact derivatives along the flow by nested
+    JVPs, so two iterations converge from a step away)."""
+    args = (model, region_of(y))
+    g = _along_flow(fn, args)
+    g1 = _along_flow(g, args)
+    g2 = _along_flow(g1, args)
     return newton_along_orbit(
         integrator,
         args,
-        theta[k],
-        samples[k],
-        theta[k] - h,
-        theta[k] + h,
-        residual,
+        t,
+        y,
+        lo,
+        hi,
+        lambda t_, y_, dy: (g(t_, y_), g1(t_, y_), g2(t_, y_)),
         _EXTREMUM_NEWTON_STEPS,
     )
 
 
-def _extreme(model, integrator, theta, samples, sign):
-    """Extreme of X: Newton on X' = 0 from the best sample."""
-
-    def velocity(t, y, dy):
-        return y[1], dy[1], jnp.zeros_like(y[1])
-
-    k = jnp.argmax(sign * samples[:, 0])
-    _, y = _refine_on_orbit(model, integrator, theta, samples, k, velocity)
+def _extreme(model, integrator, stats: OrbitStatistics, row):
+    """Extreme of X: where X' = 0, from the best candidate."""
+    t, y, _, lo, hi = stats.seed(row)
+    _, y = _stationary_point(model, integrator, t, y, lo, hi, lambda t_, y_: y_[0])
     return y[0]
 
 
-def _force_peak(model, integrator, theta, samples, force):
-    """Largest elastic mesh force κ(θ)·fb(X): Newton on dF/dθ = 0 from the best sample
-    (never below the best sample, e.g. when the maximum sits at a switch)."""
-    k = jnp.argmax(force)
-    region = region_of(samples[k])
+def _force_peak(model, integrator, stats: OrbitStatistics):
+    """Largest elastic mesh force κ(θ)·fb(X): where dF/dθ = 0, from the best step end
+    (never below that end's value, e.g. when the maximum sits at a switch)."""
+    t0, y0, best, lo, hi = stats.seed(FORCE_MAX)
+    region = region_of(y0)
 
-    def slope(t, y, dy):
-        kappa, k1, k2 = _kappa_derivatives(model, t)
-        fb, fb1 = region_backlash(y[0], region), region**2  # fb is affine in X per region
-        x1, x2 = dy[0], dy[1] / model.w
-        g = k1 * fb + kappa * fb1 * x1
-        g1 = k2 * fb + 2 * k1 * fb1 * x1 + kappa * fb1 * x2
-        return g, g1, jnp.zeros_like(g)
+    def force(t, y):  # fb restricted to the candidate's region: smooth along its flow
+        return model.kappa(t) * region_backlash(y[0], region)
 
-    t, y = _refine_on_orbit(model, integrator, theta, samples, k, slope)
-    return jnp.maximum(force[k], model.kappa(t) * region_backlash(y[0], region))
-
-
-def _kappa_derivatives(model, t):
-    """κ, dκ/dθ, d²κ/dθ² at phase t."""
-
-    def d_kappa(t_):
-        return jax.jvp(model.kappa, (t_,), (jnp.ones_like(t_),))
-
-    (kappa, k1), (_, k2) = jax.jvp(d_kappa, (t,), (jnp.ones_like(t),))
-    return kappa, k1, k2
+    t, y = _stationary_point(model, integrator, t0, y0, lo, hi, force)
+    return jnp.maximum(best, force(t, y))
 
 
 def measures_from_flow(
     model: Model, flow: Flow, n_periods: int, integrator: Integrator = Integrator()
 ) -> Measures:
-    """Measures of the orbit sampled by `flow` (a sampled_period over n_periods)."""
-    theta = sample_phases(n_periods, flow.samples.shape[0] // n_periods)
-    x = flow.samples[:, 0]
-    a = acceleration(model, theta, flow.samples)
-    x_max = _extreme(model, integrator, theta, flow.samples, 1.0)
-    x_min = _extreme(model, integrator, theta, flow.samples, -1.0)
-    force = mesh_force(model, theta, x)
-    force_max = _force_peak(model, integrator, theta, flow.samples, force)
-    coefficients = 2.0 * jnp.fft.rfft(x) / x.shape[0]
-    spectrum = jnp.abs(coefficients).at[0].multiply(0.5)
+    """Measures of the orbit whose statistics `flow` gathered (over n_periods)."""
+    stats = flow.statistics
+    span = 2 * jnp.pi * n_periods
+    q = stats.integrals / span
+    mean = q[0]
+    h = N_HARMONICS - 1
+    coefficients = 2.0 * (q[2 : 2 + h] - 1j * q[2 + h :])  # as 2·rfft/N of dense samples
+    x_max = _extreme(model, integrator, stats, X_MAX)
+    x_min = _extreme(model, integrator, stats, X_MIN)
     return Measures(
         x_max=x_max,
         x_min=x_min,
         amplitude=0.5 * (x_max - x_min),
-        mean=jnp.mean(x),
-        rms=jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2)),
-        force_max=force_max,
-        force_min=jnp.min(force),
-        accel_max=jnp.max(jnp.abs(a)),
+        mean=mean,
+        rms=jnp.sqrt(jnp.maximum(q[1] - (mean - stats.x_ref) ** 2, 0.0)),
+        force_max=_force_peak(model, integrator, stats),
+        force_min=stats.force_min,
+        accel_max=stats.accel_max,
         regime=contact_regime(flow),
-        harmonics=spectrum[:N_HARMONICS],
-        first_bin=coefficients[1],
+        harmonics=jnp.concatenate([mean[None], jnp.abs(coefficients)]),
+        first_bin=coefficients[0],
     )
 
 
 def measure_orbit(
-    model: Model,
-    s,
-    n_periods: int = 1,
-    samples_per_period: int = 256,
-    integrator: Integrator = Integrator(),
+    model: Model, s, n_periods: int = 1, integrator: Integrator = Integrator()
 ) -> Measures:
-    """Sample the orbit through s over n periods and compute its response measures."""
-    flow = sampled_period(model, s, n_periods, samples_per_period, integrator)
+    """Integrate the orbit through s over n periods and compute its response measures."""
+    flow = segmented_flow(
+        model, s, 2 * jnp.pi * n_periods, integrator, statistics_periods=n_periods
+    )
     return measures_from_flow(model, flow, n_periods, integrator)
 
 

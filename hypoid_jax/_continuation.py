@@ -7,7 +7,7 @@ G(s, λ) = y(nT; s, λ) − s = 0. A step predicts along the unit tangent t (nul
 the tangent turns sharply, and halves on failure down to a minimum.
 
 The whole run is one `lax.while_loop` whose body makes exactly one evaluation of
-(G, ∂G/∂u, orbit samples) by forward-mode autodiff through the period map, and then moves a
+(G, ∂G/∂u, orbit statistics) by forward-mode autodiff through the period map, and then moves a
 small state machine: Newton iterate → accept/reject → predict, or, when a test function
 changed sign between two accepted points, Illinois trials along the arclength of that
 bracket, each trial itself a Newton solve. One evaluation site keeps the traced graph (and
@@ -38,7 +38,7 @@ from ._bifurcation import (
     crossings,
     test_functions,
 )
-from ._flow import Integrator, sample_phases, segmented_flow
+from ._flow import Integrator, segmented_flow
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import floquet_multipliers
@@ -88,12 +88,12 @@ class Continuation(eqx.Module):
         rtol, atol: Newton stops when the next update is below atol + rtol·|u|.
         refine_tol: special points are refined until the arclength and λ steps are below it.
         refine_max_iter: Illinois iteration cap per special point.
-        samples_per_period: orbit samples per forcing period for the measures (static).
         integrator: the period-map settings.
-        lazy_measures: sample the orbit only at Newton iterates that may be the converged
-            one (static). Measured on the reference curve: warm 0.37 s instead of ~0.44 s,
-            but a second copy of the integrator to compile (+2–3 s). Under `jax.vmap` both
-            kinds of evaluation would run for every member, so batches leave it off.
+        lazy_measures: gather the orbit statistics only at Newton iterates that may be the
+            converged one (static). It costs a second copy of the integrator to compile
+            (+2–3 s, measured with the earlier sampled measures, when it saved ~15 % of warm
+            time). Under `jax.vmap` both kinds of evaluation would run for every member, so
+            batches leave it off.
     """
 
     parameter: str = eqx.field(static=True, default="w")
@@ -111,7 +111,6 @@ class Continuation(eqx.Module):
     atol: float = 1e-9
     refine_tol: float = 1e-9
     refine_max_iter: int = 40
-    samples_per_period: int = eqx.field(static=True, default=64)
     integrator: Integrator = Integrator()
     lazy_measures: bool = eqx.field(static=True, default=False)
 
@@ -127,16 +126,18 @@ class Evaluation(eqx.Module):
 
 
 def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
-    """The single integration site: forward-mode autodiff through the sampled period map.
+    """The single integration site: forward-mode autodiff through the period map, which
+    also gathers the orbit statistics for the measures.
 
     The measures are computed inside the differentiated function, so the gradient of the
     amplitude (used to locate the resonance peak along the branch) comes with the same pass.
     """
-    phases = sample_phases(n_periods, cont.samples_per_period)
 
     def defect(u_):
         m = set_parameter(model, cont.parameter, u_[2])
-        flow = segmented_flow(m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator, phases)
+        flow = segmented_flow(
+            m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator, statistics_periods=n_periods
+        )
         measures = measures_from_flow(m, flow, n_periods, cont.integrator)
         return (flow.y - u_[:2], measures.amplitude), (flow, measures)
 
@@ -146,7 +147,7 @@ def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
 
 
 def evaluate_defect(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
-    """G and ∂G/∂u only (no orbit samples, placeholder measures): a Newton iterate that
+    """G and ∂G/∂u only (no orbit statistics, placeholder measures): a Newton iterate that
     cannot be the converged point needs nothing else."""
 
     def defect(u_):
@@ -419,7 +420,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     if cont.lazy_measures:
         # Quadratic convergence: after an update of size d the next is ~d², so only an
         # iterate after a small update (or a refinement trial's first, whose interpolated
-        # start is often converged already) can be accepted and needs the orbit sampled.
+        # start is often converged already) can be accepted and needs the orbit measured.
         full = (state.last_step <= _FULL_EVALUATION_STEP) | (
             (state.mode == REFINE) & (state.newton_k == 0)
         )

@@ -17,11 +17,13 @@ them O(1) wrong), at the price of a 1/X' factor near grazing switches.
 
 import diffrax
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, Float, Int
 
 from ._model import BACK, DRIVE, SEPARATED, exit_condition, phase_field, region_of
+from ._orbit_statistics import OrbitStatistics, StatisticsSolver, step_integrals
 from ._params import Model
 from ._results import RESULTS
 from ._solver import UnrolledDopri8
@@ -64,6 +66,7 @@ class Flow(eqx.Module):
         n_switches: number of switches found.
         initial_region: contact region at the start.
         samples: states at the requested phases, or None.
+        statistics: the orbit's integrals and extreme candidates, or None.
         result: a RESULTS code.
     """
 
@@ -73,22 +76,25 @@ class Flow(eqx.Module):
     n_switches: Int[Array, ""]
     initial_region: Int[Array, ""]
     samples: Float[Array, "S 2"] | None
+    statistics: OrbitStatistics | None
     result: RESULTS
 
 
-def _rk_step(integrator, t0, t1, y0, args):
-    """One real step of the solver from t0 to t1 (either direction).
-
-    These few steps (landing on a switch, locating extremes) take diffrax's rolled Dopri8
-    rather than the unrolled copy: the same method, and each call site compiles to a
-    fraction of the code.
-    """
+def _step_solver(integrator):
+    """The solver of the few single steps (landing on a switch, locating extremes): diffrax's
+    rolled Dopri8 rather than the unrolled copy, the same method, and each call site compiles
+    to a fraction of the code."""
     solver = integrator.solver
-    if isinstance(solver, UnrolledDopri8):
-        solver = diffrax.Dopri8(scan_kind="lax")
+    return diffrax.Dopri8(scan_kind="lax") if isinstance(solver, UnrolledDopri8) else solver
+
+
+def _rk_step(integrator, t0, t1, y0, args, dense=False):
+    """One real step of the solver from t0 to t1 (either direction); with `dense`, also its
+    stage increments k."""
+    solver = _step_solver(integrator)
     state = solver.init(_TERM, t0, t1, y0, args)
-    y1, _, _, _, _ = solver.step(_TERM, t0, t1, y0, args, state, made_jump=False)
-    return y1
+    y1, _, info, _, _ = solver.step(_TERM, t0, t1, y0, args, state, made_jump=False)
+    return (y1, info["k"]) if dense else y1
 
 
 def _taylor_root(g, g1, g2, lo, hi):
@@ -168,7 +174,17 @@ class _LoopState(eqx.Module):
     switch_phase: Float[Array, " K"]
     switch_region: Int[Array, " K"]
     samples: Float[Array, "S 2"] | None
+    statistics: OrbitStatistics | None
     result: RESULTS
+
+
+def _discount_overshoot(integrator, stats, t_s, y_s, t_b, args):
+    """Statistics less the integrals over [t_s, t_b]: the crossing step ran past the switch
+    at t_s to t_b (one step of the old region's field over that interval, as the solver took)."""
+    y_start = lax.stop_gradient(y_s)
+    _, k = _rk_step(integrator, t_s, t_b, y_start, args, dense=True)
+    tableau = _step_solver(integrator).tableau
+    return stats.add(-step_integrals(tableau, t_s, t_b, y_start, k, stats.x_ref, stats.n_periods))
 
 
 def segmented_flow(
@@ -177,6 +193,7 @@ def segmented_flow(
     t_end,
     integrator: Integrator = Integrator(),
     sample_phases: Float[Array, " S"] | None = None,
+    statistics_periods: int | None = None,
 ) -> Flow:
     """Integrate from mesh phase 0 to t_end, switching contact regions exactly.
 
@@ -186,6 +203,8 @@ def segmented_flow(
         t_end: final mesh phase (2π n for n forcing periods).
         integrator: integration settings.
         sample_phases: increasing phases in [0, t_end] at which to record the state.
+        statistics_periods: gather OrbitStatistics over the run, an orbit of this many
+            forcing periods (static; harmonics are multiples of 1/n of the mesh frequency).
     """
     y0 = jnp.asarray(y0, dtype=float)
     t_end = jnp.asarray(t_end, dtype=float)
@@ -204,10 +223,16 @@ def segmented_flow(
         subs = [diffrax.SubSaveAt(t1=True)]
         if sample_phases is not None:
             subs.append(diffrax.SubSaveAt(ts=jnp.clip(sample_phases, s.t, t_end)))
-        saveat = diffrax.SaveAt(subs=subs)
+        gather = s.statistics is not None
+        saveat = diffrax.SaveAt(subs=subs, solver_state=gather)
+        solver = (
+            StatisticsSolver(integrator.solver, s.statistics, integrator.dtmax)
+            if gather
+            else integrator.solver
+        )
         sol = diffrax.diffeqsolve(
             _TERM,
-            integrator.solver,
+            solver,
             s.t,
             t_end,
             None,
@@ -227,6 +252,12 @@ def segmented_flow(
         new_region = jnp.where(s.region == SEPARATED, surface.astype(int), SEPARATED)
         t_next = jnp.where(switched, t_s, t_end)
         y_next = jnp.where(switched, _inside(y_s, new_region), y_b)
+        stats = s.statistics
+        if gather:
+            stats = sol.solver_state[1]
+            landed = _discount_overshoot(integrator, stats, t_s, y_s, t_b, args)
+            landed = landed.offer(t_s, y_s, args, integrator.dtmax)
+            stats = jax.tree.map(lambda a, b: jnp.where(switched, a, b), landed, stats)
         samples = s.samples
         if sample_phases is not None:
             mine = (sample_phases >= s.t)[:, None]
@@ -248,6 +279,7 @@ def segmented_flow(
             switch_phase=switch_phase,
             switch_region=switch_region,
             samples=samples,
+            statistics=stats,
             result=result,
         )
 
@@ -259,6 +291,9 @@ def segmented_flow(
         switch_phase=jnp.full((k,), jnp.inf),
         switch_region=jnp.full((k,), 2),
         samples=None if sample_phases is None else jnp.zeros((sample_phases.shape[0], 2)),
+        statistics=None
+        if statistics_periods is None
+        else OrbitStatistics.start(0.0, y0, (model, region0), integrator.dtmax, statistics_periods),
         result=RESULTS.successful,
     )
     final = lax.while_loop(cond, body, init)
@@ -274,6 +309,7 @@ def segmented_flow(
         n_switches=final.n_seg,
         initial_region=region0,
         samples=final.samples,
+        statistics=final.statistics,
         result=result,
     )
 

@@ -9,8 +9,8 @@ when a gear set is known, quasi-static sweep jumps, a plot and files.
 
 The compiled functions live at module level and take every number as an array, so a second
 call with other parameter values, another range or other step sizes does not recompile;
-only the static settings (capacity, samples per period, n_periods, the continued parameter,
-the harmonic counts of the model) select a new compilation.
+only the static settings (capacity, n_periods, the continued parameter, the harmonic counts
+of the model) select a new compilation.
 """
 
 from __future__ import annotations
@@ -163,7 +163,6 @@ def _check(cont: Continuation) -> None:
     for name in ("rtol", "atol", "min_turn"):
         number(name)
     count("capacity", 2)
-    count("samples_per_period", 8)
     if not isinstance(cont.lazy_measures, bool):
         raise ContinuationSettingError(
             "lazy_measures", f"must be true or false, got {cont.lazy_measures!r}"

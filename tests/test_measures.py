@@ -1,5 +1,6 @@
-"""Response measures of an orbit from 64 samples per period (the continuation's default)
-against a dense (8192-point) sampling of the independent SciPy reference orbit."""
+"""Response measures of an orbit (integrals and extremes gathered by the solver, extremes
+refined on the orbit) against a dense (8192-point) sampling of the independent SciPy
+reference orbit."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -8,7 +9,6 @@ from helpers import ORBITS, ref, reference_model, to_ref
 
 import hypoid_jax as hj
 
-SAMPLES = hj.Continuation().samples_per_period
 DENSE = 8192
 
 
@@ -32,11 +32,12 @@ def test_measures_match_a_dense_reference_orbit(name):
     w, s = ORBITS[name]
     model = reference_model(w)
     r, x, force_peak, spectrum = _dense_reference(model, s)
-    m = hj.measure_orbit(model, jnp.asarray(s), 1, SAMPLES)
-    assert float(m.x_max) == pytest.approx(r.x_max, abs=1e-8)
-    assert float(m.x_min) == pytest.approx(r.x_min, abs=1e-8)
-    # the force maximum is located on the orbit, not read off the samples
-    assert float(m.force_max) == pytest.approx(force_peak, rel=1e-8, abs=1e-12)
-    assert float(m.mean) == pytest.approx(np.mean(x), abs=1e-7)
-    assert float(m.rms) == pytest.approx(np.sqrt(np.mean((x - x.mean()) ** 2)), rel=1e-7)
-    np.testing.assert_allclose(np.asarray(m.harmonics)[1:], spectrum[1:8], atol=1e-6)
+    m = hj.measure_orbit(model, jnp.asarray(s), 1)
+    # measured: extremes and force peak ≤ 7e-11, mean and RMS ≤ 3e-11, harmonics ≤ 6e-10
+    assert float(m.x_max) == pytest.approx(r.x_max, abs=1e-9)
+    assert float(m.x_min) == pytest.approx(r.x_min, abs=1e-9)
+    # the force maximum is located on the orbit, not read off the step ends
+    assert float(m.force_max) == pytest.approx(force_peak, rel=1e-9, abs=1e-12)
+    assert float(m.mean) == pytest.approx(np.mean(x), abs=1e-9)
+    assert float(m.rms) == pytest.approx(np.sqrt(np.mean((x - x.mean()) ** 2)), rel=1e-9)
+    np.testing.assert_allclose(np.asarray(m.harmonics)[1:], spectrum[1:8], atol=1e-8)

@@ -1,0 +1,211 @@
+"""Statistics of an orbit gathered by the Runge–Kutta solver itself, one accepted step at a time.
+
+Sampling an orbit with diffrax's `SaveAt(ts)` runs an inner save loop on every step; in the
+continuation it cost about 40 % of each evaluation. Instead, every accepted step adds its own
+quadrature of X, (X − X_ref)² and X·e^{−ikθ/n} (the method's b-weights on its own stage states:
+what the same method gives for the augmented system q' = g(θ, X), so the integrals are exact to
+the integration tolerance, with no aliasing), and offers its end point as a candidate extreme
+of X, of the mesh force and of |X''|. `_analysis` then locates the extremes of X and the force
+maximum on the orbit by Newton from these candidates.
+"""
+
+import diffrax
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Float
+
+from ._model import acceleration, exit_condition, mesh_force
+
+N_HARMONICS = 8  # harmonics k/n of the mesh frequency, k = 0..7 (k = 0 is the mean)
+
+
+def _integrands(theta, x, x_ref, n_periods: int):
+    """[X, (X − X_ref)², X cos(kθ/n), X sin(kθ/n) for k = 1..7] at each phase (last axis).
+    The waves are powers of e^{iθ/n} (a transcendental per phase, not per harmonic)."""
+    z = jnp.exp(1j * theta / n_periods)
+    powers = jnp.cumprod(jnp.broadcast_to(z[..., None], z.shape + (N_HARMONICS - 1,)), axis=-1)
+    wave = x[..., None] * jnp.concatenate([powers.real, powers.imag], axis=-1)
+    return jnp.concatenate([x[..., None], ((x - x_ref) ** 2)[..., None], wave], axis=-1)
+
+
+def step_integrals(tableau, t0, t1, y0, k, x_ref, n_periods: int):
+    """∫ of the integrands over one Runge–Kutta step from its stage increments k = h·f_i
+    (only the stages with a nonzero weight b_i are evaluated)."""
+    used = np.flatnonzero(tableau.b_sol)
+    a = np.zeros((len(used), len(tableau.b_sol)))
+    for row, i in enumerate(used):
+        if i > 0:
+            a[row, :i] = tableau.a_lower[i - 1]
+    x_stages = y0[0] + jnp.asarray(a) @ k[:, 0]
+    nodes = np.concatenate([[0.0], tableau.c])[used]
+    h = t1 - t0
+    values = _integrands(t0 + nodes * h, x_stages, x_ref, n_periods)
+    return lax.stop_gradient(h * (jnp.asarray(tableau.b_sol[used]) @ values))
+
+
+# Rows of OrbitStatistics.best: the largest X, the smallest X (stored as −X) and the largest
+# mesh force; columns: the (signed) value, the phase and state [X, X'] to start Newton from,
+# and the phase interval that holds the extreme.
+X_MAX, X_MIN, FORCE_MAX = 0, 1, 2
+
+
+def _hermite_extreme(t0, t1, x0, x1, m0, m1):
+    """(s, X̂): the stationary point s ∈ [0, 1] of the cubic Hermite interpolant of X on a
+    step (values x, slopes m = dX/dθ at both ends), where the slope changes sign."""
+    h = t1 - t0
+    a = 6 * (x0 - x1) + 3 * h * (m0 + m1)
+    b = -6 * (x0 - x1) - 4 * h * m0 - 2 * h * m1
+    c = h * m0
+    disc = jnp.sqrt(jnp.maximum(b**2 - 4 * a * c, 0.0))
+    q = -0.5 * (b + jnp.where(b >= 0, disc, -disc))
+    roots = jnp.stack([q / jnp.where(a == 0, 1.0, a), c / jnp.where(q == 0, 1.0, q)])
+    inside = (roots >= 0) & (roots <= 1) & jnp.stack([a != 0, q != 0])
+    s = jnp.clip(jnp.where(inside[0], roots[0], roots[1]), 0.0, 1.0)
+    h00, h10 = (1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2
+    h01, h11 = s**2 * (3 - 2 * s), s**2 * (s - 1)
+    return s, h00 * x0 + h10 * h * m0 + h01 * x1 + h11 * h * m1
+
+
+class OrbitStatistics(eqx.Module):
+    """Integrals over the orbit and its extreme candidates.
+
+    Attributes:
+        integrals: ∫X dθ, ∫(X − x_ref)² dθ, ∫X cos(kθ/n) dθ and ∫X sin(kθ/n) dθ, k = 1..7.
+        x_ref: X at the start (makes the variance integral well-conditioned).
+        best: per row X_MAX, X_MIN, FORCE_MAX the best candidate so far: [value, θ, X, X',
+            θ_lo, θ_hi] (one array, so that a step updates it in one operation). An extreme
+            of X inside a step is valued by the step's cubic Hermite interpolant and
+            bracketed by the step; other candidates are step ends, bracketed by dtmax.
+        force_min, accel_max: smallest elastic mesh force and largest |X''| at a step end.
+        n_periods: n, the orbit period in forcing periods (static).
+    """
+
+    integrals: Float[Array, " Q"]
+    x_ref: Float[Array, ""]
+    best: Float[Array, "3 6"]
+    force_min: Float[Array, ""]
+    accel_max: Float[Array, ""]
+    n_periods: int = eqx.field(static=True)
+
+    @classmethod
+    def start(cls, t, y, args, dtmax, n_periods: int) -> "OrbitStatistics":
+        q = 2 + 2 * (N_HARMONICS - 1)
+        unset = jnp.concatenate([jnp.array([-jnp.inf, 0.0]), y, jnp.zeros(2)])
+        best = jnp.broadcast_to(unset, (3, 6))
+        empty = cls(jnp.zeros(q), lax.stop_gradient(y[0]), best, jnp.inf, 0.0, n_periods)
+        return empty.offer(t, y, args, dtmax)
+
+    def seed(self, row):
+        """(θ, state, value, θ_lo, θ_hi) of the best candidate of one row."""
+        sign = -1.0 if row == X_MIN else 1.0
+        b = self.best[row]
+        return b[1], b[2:4], sign * b[0], b[4], b[5]
+
+    def _take(self, candidate, ok, force, accel) -> "OrbitStatistics":
+        better = ok & (candidate[:, 0] > self.best[:, 0])
+        return eqx.tree_at(
+            lambda s: (s.best, s.force_min, s.accel_max),
+            self,
+            (
+                jnp.where(better[:, None], candidate, self.best),
+                jnp.where(ok, jnp.minimum(self.force_min, force), self.force_min),
+                jnp.where(ok, jnp.maximum(self.accel_max, accel), self.accel_max),
+            ),
+        )
+
+    def offer(self, t, y, args, dtmax, ok=True) -> "OrbitStatistics":
+        """Take the orbit point (t, y) as a candidate for each extreme (if ok)."""
+        model, _ = args
+        force = mesh_force(model, t, y[0])
+        accel = jnp.abs(acceleration(model, t, y))
+        at = jnp.concatenate([jnp.stack([t]), y, jnp.stack([t - dtmax, t + dtmax])])
+        values = jnp.stack([y[0], -y[0], force])[:, None]
+        candidate = jnp.concatenate([values, jnp.broadcast_to(at, (3, 5))], axis=1)
+        return self._take(candidate, ok, force, accel)
+
+    def offer_step(self, t0, t1, y0, y1, args, dtmax, ok) -> "OrbitStatistics":
+        """Candidates of a step: its end point, and an extreme of X inside it (where X'
+        changes sign), valued by Hermite interpolation and bracketed by the step."""
+        model, _ = args
+        force = mesh_force(model, t1, y1[0])
+        accel = jnp.abs(acceleration(model, t1, y1))
+        m0, m1 = y0[1] / model.w, y1[1] / model.w  # dX/dθ
+        s, x_hat = _hermite_extreme(t0, t1, y0[0], y1[0], m0, m1)
+        near_start = s < 0.5
+        seed_t = jnp.where(near_start, t0, t1)
+        seed_y = jnp.where(near_start, y0, y1)
+        crest = (m0 > 0) & (m1 <= 0)
+        trough = (m0 < 0) & (m1 >= 0)
+        inside = jnp.concatenate([jnp.stack([seed_t]), seed_y, jnp.stack([t0, t1])])
+        end = jnp.concatenate([jnp.stack([t1]), y1, jnp.stack([t1 - dtmax, t1 + dtmax])])
+        row_max = jnp.where(
+            crest, jnp.concatenate([x_hat[None], inside]), jnp.concatenate([y1[:1], end])
+        )
+        row_min = jnp.where(
+            trough, jnp.concatenate([-x_hat[None], inside]), jnp.concatenate([-y1[:1], end])
+        )
+        row_force = jnp.concatenate([force[None], end])
+        candidate = jnp.stack([row_max, row_min, row_force])
+        return self._take(candidate, ok, force, accel)
+
+    def add(self, integrals) -> "OrbitStatistics":
+        return eqx.tree_at(lambda s: s.integrals, self, self.integrals + integrals)
+
+    def add_step(self, tableau, t0, t1, y0, k, y1, args, dtmax) -> "OrbitStatistics":
+        """One accepted step: its integrals, and its candidates unless it left the region
+        (the end of the step that crosses a switching surface lies beyond it)."""
+        stats = self.add(step_integrals(tableau, t0, t1, y0, k, self.x_ref, self.n_periods))
+        return stats.offer_step(t0, t1, y0, y1, args, dtmax, exit_condition(t1, y1, args) >= 0)
+
+
+class StatisticsSolver(diffrax.AbstractAdaptiveSolver, diffrax.AbstractWrappedSolver):
+    """An explicit Runge–Kutta solver that also gathers OrbitStatistics on its accepted steps
+    (diffrax keeps a step's solver state only when the step is accepted).
+
+    The solver state is (the wrapped solver's state, the statistics); the statistics at the
+    start of the solve are `statistics`.
+    """
+
+    solver: diffrax.AbstractERK
+    statistics: OrbitStatistics
+    dtmax: float
+    # diffrax's forward mode switches a Runge–Kutta solver's stage loop to a lax scan when
+    # scan_kind is None, and sees this wrapper as one: do it for the wrapped solver here.
+    scan_kind: str = "lax"
+
+    def __init__(self, solver, statistics, dtmax):
+        if getattr(solver, "scan_kind", "lax") is None:
+            solver = eqx.tree_at(lambda s: s.scan_kind, solver, "lax", is_leaf=lambda x: x is None)
+        self.solver = solver
+        self.statistics = statistics
+        self.dtmax = dtmax
+
+    @property
+    def term_structure(self):
+        return self.solver.term_structure
+
+    @property
+    def interpolation_cls(self):  # pyright: ignore
+        return self.solver.interpolation_cls
+
+    def order(self, terms):
+        return self.solver.order(terms)
+
+    def error_order(self, terms):
+        return self.solver.error_order(terms)
+
+    def init(self, terms, t0, t1, y0, args):
+        return self.solver.init(terms, t0, t1, y0, args), self.statistics
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        inner, stats = solver_state
+        y1, y_error, dense, inner, result = self.solver.step(
+            terms, t0, t1, y0, args, inner, made_jump
+        )
+        stats = stats.add_step(self.solver.tableau, t0, t1, y0, dense["k"], y1, args, self.dtmax)
+        return y1, y_error, dense, (inner, stats), result
+
+    def func(self, terms, t0, y0, args):
+        return self.solver.func(terms, t0, y0, args)
