@@ -5,14 +5,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex, Float, Int
 
-from ._flow import Flow, Integrator, newton_along_orbit, segmented_flow
+from ._flow import Flow, Integrator, measured_period, newton_along_orbit
 from ._model import BACK, SEPARATED, phase_field, region_backlash, region_of
 from ._orbit_statistics import FORCE_MAX, N_HARMONICS, X_MAX, X_MIN, OrbitStatistics
 from ._params import GearParameters, Model
 
 NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
 REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
-_EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best step end; the value is stationary
+_EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best candidate; the value is stationary
 
 
 class Measures(eqx.Module):
@@ -120,7 +120,7 @@ def _force_peak(model, integrator, stats: OrbitStatistics):
 def measures_from_flow(
     model: Model, flow: Flow, n_periods: int, integrator: Integrator = Integrator()
 ) -> Measures:
-    """Measures of the orbit whose statistics `flow` gathered (over n_periods)."""
+    """Measures of the orbit whose statistics `flow` gathered (a measured_period)."""
     stats = flow.statistics
     span = 2 * jnp.pi * n_periods
     q = stats.integrals / span
@@ -148,9 +148,7 @@ def measure_orbit(
     model: Model, s, n_periods: int = 1, integrator: Integrator = Integrator()
 ) -> Measures:
     """Integrate the orbit through s over n periods and compute its response measures."""
-    flow = segmented_flow(
-        model, s, 2 * jnp.pi * n_periods, integrator, statistics_periods=n_periods
-    )
+    flow = measured_period(model, s, n_periods, integrator)
     return measures_from_flow(model, flow, n_periods, integrator)
 
 

@@ -38,7 +38,7 @@ from ._bifurcation import (
     crossings,
     test_functions,
 )
-from ._flow import Integrator, segmented_flow
+from ._flow import Integrator, measured_period, segmented_flow
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import floquet_multipliers
@@ -135,9 +135,7 @@ def evaluate(model: Model, u, n_periods: int, cont: Continuation) -> Evaluation:
 
     def defect(u_):
         m = set_parameter(model, cont.parameter, u_[2])
-        flow = segmented_flow(
-            m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator, statistics_periods=n_periods
-        )
+        flow = measured_period(m, u_[:2], n_periods, cont.integrator)
         measures = measures_from_flow(m, flow, n_periods, cont.integrator)
         return (flow.y - u_[:2], measures.amplitude), (flow, measures)
 

@@ -319,6 +319,15 @@ def period_map(model: Model, y0, n_periods: int = 1, integrator: Integrator = In
     return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator)
 
 
+def measured_period(
+    model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()
+) -> Flow:
+    """The period map (over n periods) with the orbit statistics of its response measures."""
+    return segmented_flow(
+        model, y0, 2 * jnp.pi * n_periods, integrator, statistics_periods=n_periods
+    )
+
+
 def sample_phases(n_periods: int, samples_per_period: int) -> Float[Array, " S"]:
     """Equally spaced phases over n periods, endpoint excluded."""
     total = n_periods * samples_per_period

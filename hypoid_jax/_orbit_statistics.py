@@ -1,12 +1,13 @@
 """Statistics of an orbit gathered by the Runge–Kutta solver itself, one accepted step at a time.
 
-Sampling an orbit with diffrax's `SaveAt(ts)` runs an inner save loop on every step; in the
-continuation it cost about 40 % of each evaluation. Instead, every accepted step adds its own
-quadrature of X, (X − X_ref)² and X·e^{−ikθ/n} (the method's b-weights on its own stage states:
-what the same method gives for the augmented system q' = g(θ, X), so the integrals are exact to
-the integration tolerance, with no aliasing), and offers its end point as a candidate extreme
-of X, of the mesh force and of |X''|. `_analysis` then locates the extremes of X and the force
-maximum on the orbit by Newton from these candidates.
+Instead of sampling the orbit (diffrax's `SaveAt(ts)`, an inner save loop on every step),
+every accepted step adds its own quadrature of X, (X − X_ref)² and X·e^{−ikθ/n} (the method's
+b-weights on its own stage states: what the same method gives for the augmented system
+q' = g(θ, X), so the integrals are exact to the integration tolerance, with no aliasing), and
+offers candidates for the extremes: its end point, and an extreme of X inside it valued by
+Hermite interpolation. `_analysis` then locates the extremes of X and the force maximum on the
+orbit by Newton from these candidates. (Measured on the reference curve: as fast as the 64
+samples per period it replaced, with harmonics ~300× and RMS ~100× more accurate.)
 """
 
 import diffrax
@@ -68,6 +69,17 @@ def _hermite_extreme(t0, t1, x0, x1, m0, m1):
     return s, h00 * x0 + h10 * h * m0 + h01 * x1 + h11 * h * m1
 
 
+def _point_candidates(t, y, args, dtmax):
+    """(rows of OrbitStatistics.best for the orbit point (t, y), bracketed by dtmax; its mesh
+    force; its |X''|)."""
+    model, _ = args
+    force = mesh_force(model, t, y[0])
+    accel = jnp.abs(acceleration(model, t, y))
+    at = jnp.concatenate([jnp.stack([t]), y, jnp.stack([t - dtmax, t + dtmax])])
+    values = jnp.stack([y[0], -y[0], force])[:, None]
+    return jnp.concatenate([values, jnp.broadcast_to(at, (3, 5))], axis=1), force, accel
+
+
 class OrbitStatistics(eqx.Module):
     """Integrals over the orbit and its extreme candidates.
 
@@ -103,7 +115,7 @@ class OrbitStatistics(eqx.Module):
         b = self.best[row]
         return b[1], b[2:4], sign * b[0], b[4], b[5]
 
-    def _take(self, candidate, ok, force, accel) -> "OrbitStatistics":
+    def _take(self, candidate, force, accel, ok) -> "OrbitStatistics":
         better = ok & (candidate[:, 0] > self.best[:, 0])
         return eqx.tree_at(
             lambda s: (s.best, s.force_min, s.accel_max),
@@ -117,38 +129,29 @@ class OrbitStatistics(eqx.Module):
 
     def offer(self, t, y, args, dtmax, ok=True) -> "OrbitStatistics":
         """Take the orbit point (t, y) as a candidate for each extreme (if ok)."""
-        model, _ = args
-        force = mesh_force(model, t, y[0])
-        accel = jnp.abs(acceleration(model, t, y))
-        at = jnp.concatenate([jnp.stack([t]), y, jnp.stack([t - dtmax, t + dtmax])])
-        values = jnp.stack([y[0], -y[0], force])[:, None]
-        candidate = jnp.concatenate([values, jnp.broadcast_to(at, (3, 5))], axis=1)
-        return self._take(candidate, ok, force, accel)
+        return self._take(*_point_candidates(t, y, args, dtmax), ok)
 
     def offer_step(self, t0, t1, y0, y1, args, dtmax, ok) -> "OrbitStatistics":
         """Candidates of a step: its end point, and an extreme of X inside it (where X'
         changes sign), valued by Hermite interpolation and bracketed by the step."""
+        candidate, force, accel = _point_candidates(t1, y1, args, dtmax)
         model, _ = args
-        force = mesh_force(model, t1, y1[0])
-        accel = jnp.abs(acceleration(model, t1, y1))
         m0, m1 = y0[1] / model.w, y1[1] / model.w  # dX/dθ
         s, x_hat = _hermite_extreme(t0, t1, y0[0], y1[0], m0, m1)
         near_start = s < 0.5
-        seed_t = jnp.where(near_start, t0, t1)
-        seed_y = jnp.where(near_start, y0, y1)
-        crest = (m0 > 0) & (m1 <= 0)
-        trough = (m0 < 0) & (m1 >= 0)
-        inside = jnp.concatenate([jnp.stack([seed_t]), seed_y, jnp.stack([t0, t1])])
-        end = jnp.concatenate([jnp.stack([t1]), y1, jnp.stack([t1 - dtmax, t1 + dtmax])])
-        row_max = jnp.where(
-            crest, jnp.concatenate([x_hat[None], inside]), jnp.concatenate([y1[:1], end])
+        seed = jnp.concatenate(
+            [jnp.stack([jnp.where(near_start, t0, t1)]), jnp.where(near_start, y0, y1)]
         )
-        row_min = jnp.where(
-            trough, jnp.concatenate([-x_hat[None], inside]), jnp.concatenate([-y1[:1], end])
+        inside = jnp.concatenate(
+            [
+                jnp.stack([x_hat, -x_hat])[:, None],
+                jnp.broadcast_to(jnp.concatenate([seed, jnp.stack([t0, t1])]), (2, 5)),
+            ],
+            axis=1,
         )
-        row_force = jnp.concatenate([force[None], end])
-        candidate = jnp.stack([row_max, row_min, row_force])
-        return self._take(candidate, ok, force, accel)
+        crest_or_trough = jnp.stack([(m0 > 0) & (m1 <= 0), (m0 < 0) & (m1 >= 0)])
+        rows_x = jnp.where(crest_or_trough[:, None], inside, candidate[:2])
+        return self._take(jnp.concatenate([rows_x, candidate[2:]]), force, accel, ok)
 
     def add(self, integrals) -> "OrbitStatistics":
         return eqx.tree_at(lambda s: s.integrals, self, self.integrals + integrals)

@@ -25,7 +25,7 @@ from jaxtyping import Array, Float
 
 from ._analysis import measures_from_flow
 from ._continuation import Continuation, tangent
-from ._flow import segmented_flow
+from ._flow import measured_period
 from ._params import GearParameters
 
 
@@ -66,9 +66,7 @@ def _parts(z, unravel, n_periods: int, cont: Continuation):
     """(G, A) at z = [s, ω̄, p_flat]: shooting defect and non-dimensional amplitude."""
     u, gear = z[:3], unravel(z[3:])
     model = gear.to_model(u[2])
-    flow = segmented_flow(
-        model, u[:2], 2 * jnp.pi * n_periods, cont.integrator, statistics_periods=n_periods
-    )
+    flow = measured_period(model, u[:2], n_periods, cont.integrator)
     measures = measures_from_flow(model, flow, n_periods, cont.integrator)
     return flow.y - u[:2], measures.amplitude
 
