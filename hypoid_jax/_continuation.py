@@ -6,13 +6,13 @@ G(s, λ) = y(nT; s, λ) − s = 0. A step predicts along the unit tangent t (nul
 [G(u); t·(u − u_pred)] = 0. The step grows when Newton is quick, shrinks when it is slow or
 the tangent turns sharply, and halves on failure down to a minimum.
 
-The whole run is one `lax.while_loop` whose body makes exactly one evaluation of
-(G, ∂G/∂u, orbit statistics) by forward-mode autodiff through the period map, and then moves a
-small state machine: Newton iterate → accept/reject → predict, or, when a test function
-changed sign between two accepted points, Illinois trials along the arclength of that
-bracket, each trial itself a Newton solve. One evaluation site keeps the traced graph (and
-the compile time) to a single copy of the integrator, and the Jacobian of the accepted
-iterate is reused for the tangent and the Floquet multipliers at no extra cost. (The Newton
+The whole run is one `lax.while_loop` whose body makes exactly one evaluation, (G, ∂G/∂u,
+orbit statistics) by forward-mode autodiff through the period map or, between two such, a
+chord iterate (G alone, Newton update with the last Jacobian), and then moves a small state
+machine: Newton iterate → accept/reject → predict, or, when a test function changed sign
+between two accepted points, Illinois trials along the arclength of that bracket, each trial
+itself a Newton solve. Only an iterate evaluated in full can be accepted, and its Jacobian
+is reused for the tangent and the Floquet multipliers at no extra cost. (The Newton
 iteration is written here rather than taken from optimistix for exactly that reason:
 `optx.root_find` would need a second copy of the flow for the Jacobian at the converged
 point; `shoot` uses optimistix.)
@@ -45,6 +45,14 @@ from ._shooting import floquet_multipliers
 
 CONTINUE, REFINE = 0, 1
 _FULL_EVALUATION_STEP = 1e-4  # an update this small leaves the next iterate within ~1e-8
+# Chord updates follow a full Newton update of a size in this range: smaller ones are
+# followed by an evaluation that converges at once (~d² away), larger ones by a Jacobian
+# that changes too much to reuse.
+_CHORD_MIN_STEP, _CHORD_MAX_STEP = 1.5e-5, 1e-2
+_CHORD_MAX_RUN = 3
+# What one evaluation computes: G alone (a chord iterate), G and ∂G/∂u, or both with the
+# orbit statistics of the response measures (an iterate that may be accepted).
+CHORD, DEFECT, MEASURED = 0, 1, 2
 
 
 def _parse_parameter(name: str):
@@ -89,11 +97,14 @@ class Continuation(eqx.Module):
         refine_tol: special points are refined until the arclength and λ steps are below it.
         refine_max_iter: Illinois iteration cap per special point.
         integrator: the period-map settings.
+        chord_newton: after a full Newton update of moderate size, take the next updates
+            with the same Jacobian and the primal flow alone (static; on by default). Costs
+            a primal copy of the integrator to compile.
         lazy_measures: gather the orbit statistics only at Newton iterates that may be the
-            converged one (static). It costs a second copy of the integrator to compile
-            (+2–3 s, measured with the earlier sampled measures, when it saved ~15 % of warm
-            time). Under `jax.vmap` both kinds of evaluation would run for every member, so
-            batches leave it off.
+            converged one (static). It costs a copy of the integrator without statistics to
+            compile.
+        Under `jax.vmap` every kind of evaluation in use would run for every member at every
+        iteration, so batches turn both shortcuts off.
     """
 
     parameter: str = eqx.field(static=True, default="w")
@@ -113,6 +124,7 @@ class Continuation(eqx.Module):
     refine_max_iter: int = 40
     integrator: Integrator = Integrator()
     lazy_measures: bool = eqx.field(static=True, default=False)
+    chord_newton: bool = eqx.field(static=True, default=True)
 
 
 class Evaluation(eqx.Module):
@@ -156,6 +168,16 @@ def evaluate_defect(model: Model, u, n_periods: int, cont: Continuation) -> Eval
     jac, flow = jax.jacfwd(defect, has_aux=True)(u)
     ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(jac))
     return Evaluation(flow.y - u[:2], jac, Measures.placeholder(), jnp.zeros(3), ok)
+
+
+def evaluate_residual(model: Model, u, n_periods: int, cont: Continuation, jacobian) -> Evaluation:
+    """G alone (the primal period map, no derivatives): a chord iterate, whose Newton update
+    reuses `jacobian` from the previous iterate."""
+    m = set_parameter(model, cont.parameter, u[2])
+    flow = segmented_flow(m, u[:2], 2 * jnp.pi * n_periods, cont.integrator)
+    defect = flow.y - u[:2]
+    ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(defect))
+    return Evaluation(defect, jacobian, Measures.placeholder(), jnp.zeros(3), ok)
 
 
 def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Float[Array, " 3"]:
@@ -233,6 +255,9 @@ class ContinuationState(eqx.Module):
     u_iter: Float[Array, " 3"]
     newton_k: Int[Array, ""]
     last_step: Float[Array, ""]  # max |Δu| of the last Newton update (inf at a restart)
+    jacobian: Float[Array, "2 3"]  # ∂G/∂u of the last evaluation that had it (for chords)
+    chord: Bool[Array, ""]  # the next evaluation is a chord iterate (G alone)
+    chord_run: Int[Array, ""]  # chord evaluations since the last one with a Jacobian
     pending: Bool[Array, " K"]  # kinds still to refine in the current bracket
     kind: Int[Array, ""]
     illinois: Illinois
@@ -399,6 +424,9 @@ def init(
         u_iter=u0,
         newton_k=jnp.zeros((), int),
         last_step=jnp.asarray(jnp.inf),
+        jacobian=jnp.full((2, 3), jnp.nan),
+        chord=jnp.asarray(False),
+        chord_run=jnp.zeros((), int),
         pending=jnp.zeros(N_KINDS, bool),
         kind=jnp.zeros((), int),
         illinois=Illinois.start(*(jnp.zeros(()),) * 5),
@@ -409,34 +437,53 @@ def init(
     )
 
 
+def _evaluation_kind(state: ContinuationState, cont: Continuation):
+    if not (cont.chord_newton or cont.lazy_measures):
+        return jnp.asarray(MEASURED)
+    kind = MEASURED
+    if cont.lazy_measures:
+        # Quadratic convergence: after an update of size d the next is ~d², so only an
+        # iterate after a small update (or a refinement trial's first, whose interpolated
+        # start is often converged already) can be accepted and needs the orbit measured.
+        may_converge = (state.last_step <= _FULL_EVALUATION_STEP) | (
+            (state.mode == REFINE) & (state.newton_k == 0)
+        )
+        kind = jnp.where(may_converge, MEASURED, DEFECT)
+    return jnp.where(state.chord, CHORD, kind)
+
+
+def _evaluate(kind, model, u, n_periods, cont: Continuation, jacobian) -> Evaluation:
+    """The evaluation of the given kind; only the kinds the settings use are compiled."""
+    branches = {
+        CHORD: lambda u_: evaluate_residual(model, u_, n_periods, cont, jacobian),
+        DEFECT: lambda u_: evaluate_defect(model, u_, n_periods, cont),
+        MEASURED: lambda u_: evaluate(model, u_, n_periods, cont),
+    }
+    used = [MEASURED] + [CHORD] * cont.chord_newton + [DEFECT] * cont.lazy_measures
+    if len(used) == 1:
+        return branches[MEASURED](u)
+    used = sorted(used)
+    index = jnp.argmax(jnp.asarray(used) == kind)
+    return lax.switch(index, [branches[k] for k in used], u)
+
+
 def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     """One evaluation and one move of the state machine."""
     branch = state.branch
     model, n_periods = branch.model, branch.n_periods
     base = state.base
     target = base.u + state.eta * base.tangent
-    if cont.lazy_measures:
-        # Quadratic convergence: after an update of size d the next is ~d², so only an
-        # iterate after a small update (or a refinement trial's first, whose interpolated
-        # start is often converged already) can be accepted and needs the orbit measured.
-        full = (state.last_step <= _FULL_EVALUATION_STEP) | (
-            (state.mode == REFINE) & (state.newton_k == 0)
-        )
-        ev = lax.cond(
-            full,
-            lambda u: evaluate(model, u, n_periods, cont),
-            lambda u: evaluate_defect(model, u, n_periods, cont),
-            state.u_iter,
-        )
-    else:
-        full = jnp.asarray(True)
-        ev = evaluate(model, state.u_iter, n_periods, cont)
+    evaluation_kind = _evaluation_kind(state, cont)
+    ev = _evaluate(evaluation_kind, model, state.u_iter, n_periods, cont, state.jacobian)
+    has_jacobian, measured = evaluation_kind != CHORD, evaluation_kind == MEASURED
     augmented = jnp.concatenate([ev.jacobian, base.tangent[None, :]], axis=0)
     residual = jnp.concatenate([ev.defect, (base.tangent @ (state.u_iter - target))[None]])
     du = jnp.linalg.solve(augmented, residual)
     finite = ev.ok & jnp.all(jnp.isfinite(du))
-    small = jnp.max(jnp.abs(du)) <= cont.atol + cont.rtol * jnp.max(jnp.abs(state.u_iter))
-    converged = finite & small & full
+    step_size = jnp.max(jnp.abs(du))
+    tol = cont.atol + cont.rtol * jnp.max(jnp.abs(state.u_iter))
+    small = step_size <= tol
+    converged = finite & small & measured
     failed = ~converged & (~finite | (state.newton_k >= cont.max_steps))
     iterate = ~converged & ~failed
     point = _converged_point(
@@ -520,8 +567,24 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     first_node = jnp.where(keep_refining, _nodes(end), previous)
     second_node = jnp.where(keep_refining, _nodes(trial), _nodes(base))
     u_iter = jnp.where(restart, predict(base, eta, first_node, second_node), state.u_iter - du)
-    newton_k = jnp.where(restart, 0, state.newton_k + iterate.astype(int))
-    last_step = jnp.where(restart, jnp.inf, jnp.max(jnp.abs(du)))
+    # Chord updates: after a full Newton update d the Jacobian barely changes to the next
+    # iterate, and an update with it there contracts the error by ~10 d (measured) for the
+    # price of the primal flow alone. Full evaluations resume once the next iterate is
+    # predicted within the tolerance (an accepted iterate is always a measured one), or if
+    # the chord contracts poorly. A run of chord updates counts as one Newton update.
+    contraction = step_size / state.last_step
+    chord = jnp.where(
+        has_jacobian,
+        (step_size > _CHORD_MIN_STEP) & (step_size <= _CHORD_MAX_STEP),
+        (contraction <= 0.1)
+        & (step_size * contraction > 0.5 * tol)
+        & (state.chord_run < _CHORD_MAX_RUN),
+    )
+    chord = cont.chord_newton & iterate & ~restart & chord
+    counted = iterate & (has_jacobian | (state.chord_run == 0))
+    newton_k = jnp.where(restart, 0, state.newton_k + counted.astype(int))
+    last_step = jnp.where(restart, jnp.inf, step_size)
+    chord_run = jnp.where(has_jacobian, 0, state.chord_run + 1)
 
     lo, hi = cont.bounds
     out_of_range = move & ((base.u[2] < lo) | (base.u[2] > hi))
@@ -531,10 +594,10 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         finish_kind & (n_periods > 1) & ((state.kind == REJOIN) | (state.kind == BRANCH_POINT))
     )
     start_failed = reject & first
-    full = move & (branch.n >= cont.capacity)
+    at_capacity = move & (branch.n >= cont.capacity)
     result = RESULTS.where(too_small, RESULTS.step_too_small, branch.result)
     result = RESULTS.where(start_failed, RESULTS.newton_failed, result)
-    result = RESULTS.where(full & ~out_of_range, RESULTS.capacity_reached, result)
+    result = RESULTS.where(at_capacity & ~out_of_range, RESULTS.capacity_reached, result)
     branch = eqx.tree_at(lambda b: b.result, branch, result)
     return ContinuationState(
         mode=mode,
@@ -546,11 +609,14 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         u_iter=u_iter,
         newton_k=newton_k,
         last_step=last_step,
+        jacobian=jnp.where(has_jacobian, ev.jacobian, state.jacobian),
+        chord=chord,
+        chord_run=chord_run,
         pending=pending,
         kind=jnp.where(new_bracket, next_kind, state.kind),
         illinois=illinois,
         trial=trial,
-        done=state.done | out_of_range | too_small | start_failed | full | rejoined,
+        done=state.done | out_of_range | too_small | start_failed | at_capacity | rejoined,
         evaluations=state.evaluations + 1,
         branch=branch,
     )

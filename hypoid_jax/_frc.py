@@ -163,10 +163,11 @@ def _check(cont: Continuation) -> None:
     for name in ("rtol", "atol", "min_turn"):
         number(name)
     count("capacity", 2)
-    if not isinstance(cont.lazy_measures, bool):
-        raise ContinuationSettingError(
-            "lazy_measures", f"must be true or false, got {cont.lazy_measures!r}"
-        )
+    for name in ("lazy_measures", "chord_newton"):
+        if not isinstance(getattr(cont, name), bool):
+            raise ContinuationSettingError(
+                name, f"must be true or false, got {getattr(cont, name)!r}"
+            )
     for name in ("special_capacity", "max_steps", "newton_fast", "newton_slow"):
         if hasattr(cont, name):
             count(name, 1)

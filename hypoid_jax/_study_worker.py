@@ -53,8 +53,9 @@ _batched_advance = exported(batched_advance)
 def batched_continuation(models, starts, n_periods: int, cont: Continuation):
     """The batched branches: vmap of the continuation over (model, start).
 
-    Lazy measures are off: under vmap the two kinds of evaluation would both run."""
-    cont = dataclasses.replace(cont, lazy_measures=False)
+    Chord updates and lazy measures are off: under vmap every kind of evaluation in use would
+    run at every iteration."""
+    cont = dataclasses.replace(cont, lazy_measures=False, chord_newton=False)
     state = _batched_init(models, starts, n_periods, cont)
     unlimited = jnp.asarray(jnp.iinfo(jnp.int32).max)
     return _batched_advance(state, cont, unlimited).branch

@@ -605,17 +605,24 @@ def test_vmap_over_parameter_sets_whole_curve():
     check_vmap(*REF_RANGE)
 
 
-def test_lazy_measures_do_not_change_the_results(reference):
-    """Sampling the orbit only at iterates that may converge (lazy_measures) finds the same
-    special points (to 1e-8) as sampling at every iterate (the default); the Newton paths,
-    and so the step sizes and points in between, differ slightly."""
+@pytest.mark.parametrize(
+    "shortcut", [{"chord_newton": False}, {"lazy_measures": True}], ids=["plain", "lazy"]
+)
+def test_evaluation_shortcuts_do_not_change_the_results(reference, shortcut):
+    """The default run (chord updates between full Newton evaluations) finds the same special
+    points as plain Newton (a full evaluation at every iterate) and as lazy measures (orbit
+    statistics only at iterates that may converge): λ to 1e-9, the state to 1e-7. Measured:
+    λ ≤ 3e-10, the state ≤ 1.4e-8 (at folds, where a run with 100× tighter tolerances is
+    itself 3.5e-8 away from either). The Newton paths, and so the step sizes and the points
+    in between, differ slightly."""
     import dataclasses
 
     model = reference_model()
-    cont = dataclasses.replace(settings(*REF_RANGE), lazy_measures=True)
+    cont = dataclasses.replace(settings(*REF_RANGE), **shortcut)
     b, sp = eqx.filter_jit(_branch)(model, _a(settled_state(model)), cont)  # its own compile
-    lazy = as_numpy(b, sp)
-    assert lazy["result"] == hj.RESULTS.successful and lazy["sp_converged"].all()
-    np.testing.assert_array_equal(lazy["sp_kind"], reference["sp_kind"])
-    np.testing.assert_allclose(lazy["sp_u"], reference["sp_u"], rtol=0, atol=1e-8)
-    assert lazy["n"] > 20 and abs(lazy["n"] - reference["n"]) <= 0.2 * reference["n"]
+    other = as_numpy(b, sp)
+    assert other["result"] == hj.RESULTS.successful and other["sp_converged"].all()
+    np.testing.assert_array_equal(other["sp_kind"], reference["sp_kind"])
+    np.testing.assert_allclose(other["sp_u"][:, 2], reference["sp_u"][:, 2], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(other["sp_u"], reference["sp_u"], rtol=0, atol=1e-7)
+    assert other["n"] > 20 and abs(other["n"] - reference["n"]) <= 0.2 * reference["n"]
