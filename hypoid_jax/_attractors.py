@@ -224,7 +224,7 @@ def locate(
     for nb in branches:
         if nb.period != p or nb.n_points < 2:
             continue
-        u = nb.points()
+        u = nb.points_with_folds()
         lam = u[:, 2]
         across = np.nonzero((lam[:-1] - w) * (lam[1:] - w) <= 0)[0]
         tol = MATCH_TOL * 10 * (1 + np.max(np.abs(orbit_strobes)))

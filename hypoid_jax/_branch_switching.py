@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bifurcation import BRANCH_POINT, PERIOD_DOUBLING, REJOIN, SpecialPoints
+from ._bifurcation import BRANCH_POINT, FOLD, PERIOD_DOUBLING, REJOIN, SpecialPoints
 from ._continuation import Branch, Continuation, get_parameter
 from ._flow import period_map
 from ._frc import _advance, _init, _normalised, _quiet_padding
@@ -90,6 +90,25 @@ class NamedBranch:
     def points(self) -> np.ndarray:
         """[X(0), X'(0), ω̄] of the valid points, (n, 3)."""
         return np.asarray(self.branch.u[: self.n_points])
+
+    def points_with_folds(self) -> np.ndarray:
+        """The valid points with each converged fold inserted between the two points that
+        bracket it. A fold inside one step can leave both of its ends on the same side of an
+        ω̄ near the fold, where the branch crosses that ω̄ twice: these nodes keep both
+        crossings visible to a search by ω̄ interval."""
+        u = self.points()
+        sp = self.branch.special
+        folds = [
+            (int(sp.index[i]), np.asarray(sp.u[i]))
+            for i in range(int(sp.n))
+            if int(sp.kind[i]) == FOLD and bool(sp.converged[i]) and 0 < int(sp.index[i]) < len(u)
+        ]
+        # Insert from the end (a fold's index is that of its bracket's right point), and
+        # within one bracket the fold farthest from its left point first.
+        folds.sort(key=lambda f: (f[0], np.linalg.norm(f[1] - u[f[0] - 1])), reverse=True)
+        for index, point in folds:
+            u = np.insert(u, index, point, axis=0)
+        return u
 
     def pd_points(self) -> list[int]:
         """Indices (into branch.special) of the converged period-doubling points."""

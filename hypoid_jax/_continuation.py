@@ -196,7 +196,7 @@ class Branch(eqx.Module):
         multipliers: Floquet multipliers (decreasing modulus).
         stable: all multipliers inside the unit circle.
         det_error: |det Φ − exp(−2ζ nT)| per point.
-        newton_steps: Newton updates used per point.
+        newton_steps: Newton updates used per point (a run of chord updates counts as one).
         measures: response measures per point (amplitude, extremes, regime, ...).
         special: the special points found and refined along the branch.
         n: number of valid points.

@@ -114,6 +114,9 @@ class Study:
             raise StudyError(None, str(e)) from None
         except ValueError as e:
             raise StudyError(None, str(e)) from None
+        # The curves run batched (vmap), where every kind of evaluation in use would run at
+        # every iteration: no chord updates, no lazy measures.
+        cont = dataclasses.replace(cont, lazy_measures=False, chord_newton=False)
         object.__setattr__(self, "_cont", cont)
         if self.table is not None:
             keys, rows = _table_rows(self.table)

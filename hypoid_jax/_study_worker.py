@@ -12,7 +12,6 @@ a study shares one compilation.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import time
 
@@ -53,9 +52,8 @@ _batched_advance = exported(batched_advance)
 def batched_continuation(models, starts, n_periods: int, cont: Continuation):
     """The batched branches: vmap of the continuation over (model, start).
 
-    Chord updates and lazy measures are off: under vmap every kind of evaluation in use would
-    run at every iteration."""
-    cont = dataclasses.replace(cont, lazy_measures=False, chord_newton=False)
+    `cont` should have the evaluation shortcuts off (Study's does): under vmap every kind of
+    evaluation in use would run at every iteration."""
     state = _batched_init(models, starts, n_periods, cont)
     unlimited = jnp.asarray(jnp.iinfo(jnp.int32).max)
     return _batched_advance(state, cont, unlimited).branch

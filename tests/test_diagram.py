@@ -311,9 +311,12 @@ def test_lyapunov_exponents_of_a_periodic_orbit_are_its_floquet_exponents(ref):
     e1-component along the leading eigenvector: λ1(n) = (ln|μ1| + ln|c1|/n)/T exactly."""
     p1 = ref.branch("P1")
     mu = np.asarray(p1.branch.multipliers[: p1.n_points])
+    # A stable orbit (the run stays on it) with real multipliers, the best separated one:
+    # the neglected term of λ1(n) is of order |μ2/μ1|ⁿ.
     real = (np.abs(mu.imag).max(axis=1) == 0) & (np.abs(mu[:, 0]) < 0.9)
-    real &= np.abs(mu[:, 0]) > 1.5 * np.abs(mu[:, 1])
-    i = int(np.nonzero(real)[0][0])
+    ratio = np.where(real, np.abs(mu[:, 0]) / np.abs(mu[:, 1]), 0.0)
+    i = int(np.argmax(ratio))
+    assert ratio[i] >= 1.2  # |μ2/μ1|^200 ≤ 1e-15
     m = p1.branch.model_at(i)
     s = jnp.asarray(p1.points()[i, :2])
     phi, _ = _monodromy(m, s, 1)
