@@ -38,7 +38,7 @@ from ._bifurcation import (
     crossings,
     test_functions,
 )
-from ._flow import Integrator, measured_period, segmented_flow
+from ._flow import Integrator, measured_period, period_map
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import floquet_multipliers
@@ -162,7 +162,7 @@ def evaluate_defect(model: Model, u, n_periods: int, cont: Continuation) -> Eval
 
     def defect(u_):
         m = set_parameter(model, cont.parameter, u_[2])
-        flow = segmented_flow(m, u_[:2], 2 * jnp.pi * n_periods, cont.integrator)
+        flow = period_map(m, u_[:2], n_periods, cont.integrator)
         return flow.y - u_[:2], flow
 
     jac, flow = jax.jacfwd(defect, has_aux=True)(u)
@@ -174,7 +174,7 @@ def evaluate_residual(model: Model, u, n_periods: int, cont: Continuation, jacob
     """G alone (the primal period map, no derivatives): a chord iterate, whose Newton update
     reuses `jacobian` from the previous iterate."""
     m = set_parameter(model, cont.parameter, u[2])
-    flow = segmented_flow(m, u[:2], 2 * jnp.pi * n_periods, cont.integrator)
+    flow = period_map(m, u[:2], n_periods, cont.integrator)
     defect = flow.y - u[:2]
     ok = (flow.result == RESULTS.successful) & jnp.all(jnp.isfinite(defect))
     return Evaluation(defect, jacobian, Measures.placeholder(), jnp.zeros(3), ok)
@@ -580,7 +580,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         & (step_size * contraction > 0.5 * tol)
         & (state.chord_run < _CHORD_MAX_RUN),
     )
-    chord = cont.chord_newton & iterate & ~restart & chord
+    chord = cont.chord_newton & iterate & chord  # (an iterate never restarts)
     counted = iterate & (has_jacobian | (state.chord_run == 0))
     newton_k = jnp.where(restart, 0, state.newton_k + counted.astype(int))
     last_step = jnp.where(restart, jnp.inf, step_size)
