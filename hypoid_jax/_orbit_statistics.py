@@ -23,27 +23,30 @@ N_HARMONICS = 8  # harmonics k/n of the mesh frequency, k = 0..7 (k = 0 is the m
 
 
 def _integrands(theta, x, x_ref, n_periods: int):
-    """[X, (X − X_ref)², X cos(kθ/n), X sin(kθ/n) for k = 1..7] at each phase (last axis).
-    The waves are powers of e^{iθ/n} (a transcendental per phase, not per harmonic)."""
-    z = jnp.exp(1j * theta / n_periods)
-    powers = jnp.cumprod(jnp.broadcast_to(z[..., None], z.shape + (N_HARMONICS - 1,)), axis=-1)
-    wave = x[..., None] * jnp.concatenate([powers.real, powers.imag], axis=-1)
+    """[X, (X − X_ref)², X cos(kθ/n), X sin(kθ/n) for k = 1..7] at each phase (last axis)."""
+    angles = theta[..., None] * (np.arange(1, N_HARMONICS) / n_periods)
+    wave = x[..., None] * jnp.concatenate([jnp.cos(angles), jnp.sin(angles)], axis=-1)
     return jnp.concatenate([x[..., None], ((x - x_ref) ** 2)[..., None], wave], axis=-1)
 
 
 def step_integrals(tableau, t0, t1, y0, k, x_ref, n_periods: int):
     """∫ of the integrands over one Runge–Kutta step from its stage increments k = h·f_i
-    (only the stages with a nonzero weight b_i are evaluated)."""
+    (only the stages with a nonzero weight b_i are evaluated).
+
+    Every sum is an elementwise product reduced over an axis, never a matrix product or a
+    cumulative product: XLA runs those as separate kernels, and on a CPU the launch of each
+    costs more than this arithmetic (it runs at every step).
+    """
     used = np.flatnonzero(tableau.b_sol)
     a = np.zeros((len(used), len(tableau.b_sol)))
     for row, i in enumerate(used):
         if i > 0:
             a[row, :i] = tableau.a_lower[i - 1]
-    x_stages = y0[0] + jnp.asarray(a) @ k[:, 0]
+    x_stages = y0[0] + jnp.sum(a * k[:, 0], axis=1)
     nodes = np.concatenate([[0.0], tableau.c])[used]
     h = t1 - t0
     values = _integrands(t0 + nodes * h, x_stages, x_ref, n_periods)
-    return lax.stop_gradient(h * (jnp.asarray(tableau.b_sol[used]) @ values))
+    return lax.stop_gradient(h * jnp.sum(tableau.b_sol[used][:, None] * values, axis=0))
 
 
 # Rows of OrbitStatistics.best: the largest X, the smallest X (stored as −X) and the largest

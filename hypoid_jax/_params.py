@@ -80,6 +80,21 @@ def _check_stiffness(name: str, amp, phase) -> None:
             )
 
 
+def _fourier_sum(amplitude, phase, theta, power: int):
+    """Σ_n n^power a_n cos(nθ + φ_n), n = 1..N, for θ of any shape.
+
+    Written out term by term rather than as a reduction over n: it runs at every stage of
+    every Runge–Kutta step, and XLA ends a fusion at a reduction, so a sum over two
+    harmonics would cost two extra kernel launches per stage on a CPU.
+    """
+    theta = jnp.asarray(theta)
+    total = jnp.zeros_like(theta, dtype=float)
+    for i in range(amplitude.shape[-1]):
+        n = i + 1
+        total = total + n**power * amplitude[..., i] * jnp.cos(n * theta + phase[..., i])
+    return total
+
+
 class Model(eqx.Module):
     """The non-dimensional single-degree-of-freedom gear model (a pytree of arrays).
 
@@ -124,15 +139,11 @@ class Model(eqx.Module):
 
     def kappa(self, theta):
         """κ at mesh phase θ = ω̄ τ."""
-        n = jnp.arange(1, self.stiffness_amp.shape[0] + 1)
-        phase = n * jnp.asarray(theta)[..., None] + self.stiffness_phase
-        return 1.0 + jnp.sum(self.stiffness_amp * jnp.cos(phase), axis=-1)
+        return 1.0 + _fourier_sum(self.stiffness_amp, self.stiffness_phase, theta, power=0)
 
     def excitation(self, theta):
         """F̄m + Ē at mesh phase θ."""
-        n = jnp.arange(1, self.ste_amp.shape[0] + 1)
-        phase = n * jnp.asarray(theta)[..., None] + self.ste_phase
-        ste = jnp.sum(n**2 * self.ste_amp * jnp.cos(phase), axis=-1)
+        ste = _fourier_sum(self.ste_amp, self.ste_phase, theta, power=2)
         return self.Fm + self.w**2 * ste
 
 

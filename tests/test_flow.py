@@ -203,5 +203,6 @@ def test_very_shallow_grazing_dip_is_detected(depth):
     assert want.n_switches == 2
     assert int(flow.n_switches) == 2
     # Both codes locate two switches of a near-double root (separation ~√depth), which
-    # costs digits of Φ as the dip gets shallower.
-    assert rel_err(phi, want.monodromy) < (1e-9 if depth > 1e-8 else 1e-8)
+    # costs digits of Φ as the dip gets shallower: measured 3.2e-13/√depth at all three
+    # depths (1.8e-10, 1.0e-9, 3.2e-9), so the bound is that law with a factor 3 to spare.
+    assert rel_err(phi, want.monodromy) < 1e-12 / np.sqrt(depth)
