@@ -30,13 +30,13 @@ from ._branch_switching import (
     NamedBranch,
     _shoot,
     child_name,
-    merge_opposite,
     run_branch,
     strobes,
 )
 from ._chaos import _positive
 from ._continuation import Continuation
 from ._flow import Integrator, period_map
+from ._joining import merge_opposite
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import Shooting

@@ -21,14 +21,14 @@ import math
 from collections.abc import Callable
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bifurcation import BRANCH_POINT, FOLD, PERIOD_DOUBLING, REJOIN, SpecialPoints
+from ._bifurcation import BRANCH_POINT, FOLD, PERIOD_DOUBLING, REJOIN
 from ._continuation import Branch, Continuation, get_parameter
 from ._flow import period_map
 from ._frc import _advance, _init, _normalised, _quiet_padding
+from ._joining import extend, truncate
 from ._params import Model
 from ._results import RESULTS
 from ._shooting import Shooting, shoot
@@ -137,149 +137,6 @@ def continuation_for(cont: Continuation, n_periods: int) -> Continuation:
         return cont
     integrator = dataclasses.replace(cont.integrator, max_segments=need)
     return dataclasses.replace(cont, integrator=integrator)
-
-
-def truncate(branch: Branch, n: int) -> Branch:
-    """The branch with only its first n points (and the special points among them)."""
-    sp = branch.special
-    keep = np.asarray(sp.index) < n
-    keep &= np.arange(keep.size) < int(sp.n)
-    order = np.concatenate([np.nonzero(keep)[0], np.nonzero(~keep)[0]])
-    k = int(keep.sum())
-
-    def pick(a):
-        a = np.asarray(a)
-        return jnp.asarray(a if a.ndim == 0 else a[order])
-
-    special = jax.tree.map(pick, sp)
-    special = eqx.tree_at(lambda s: s.n, special, jnp.asarray(k))
-    return eqx.tree_at(lambda b: (b.special, b.n), branch, (special, jnp.asarray(n)))
-
-
-def merge_opposite(minus: Branch, plus: Branch) -> Branch:
-    """One branch from two runs out of the same start point in opposite directions.
-
-    The result runs from the far end of `minus` through the start to the far end of
-    `plus` (the shared start point once); tangents of the reversed part are flipped and
-    special-point brackets re-indexed.
-    """
-    nm, npl = int(minus.n), int(plus.n)
-    if nm == 0:
-        return plus
-    if npl == 0:
-        return minus
-    rev = np.arange(nm - 1, -1, -1)
-    fwd = np.arange(1, npl)
-
-    def cat(a, b, flip=False):
-        a, b = np.asarray(a), np.asarray(b)
-        head = -a[rev] if flip else a[rev]
-        return jnp.asarray(np.concatenate([head, b[fwd]]))
-
-    n = nm + npl - 1
-    pad = max(minus.u.shape[0], plus.u.shape[0]) * 2
-    fields = {}
-    for name in ("u", "tangent", "multipliers", "stable", "det_error", "newton_steps"):
-        joined = cat(getattr(minus, name), getattr(plus, name), flip=name == "tangent")
-        fields[name] = _pad(joined, pad)
-    measures = jax.tree.map(lambda a, b: _pad(cat(a, b), pad), minus.measures, plus.measures)
-    special = _merge_special(minus.special, plus.special, nm)
-    return Branch(
-        **fields,
-        measures=measures,
-        special=special,
-        n=jnp.asarray(n),
-        result=plus.result,
-        model=plus.model,
-        n_periods=plus.n_periods,
-        parameter=plus.parameter,
-    )
-
-
-def extend(head: Branch, tail: Branch) -> Branch:
-    """One branch from a run and its continuation started at the run's last point."""
-    nh = int(head.n)
-    keep = np.arange(nh - 1, -1, -1)  # merge_opposite reverses its first argument
-    flipped = _reversed(head, keep)
-    return merge_opposite(flipped, tail)
-
-
-def _reversed(branch: Branch, order) -> Branch:
-    """The branch traversed backwards (tangents flipped, brackets re-indexed)."""
-    n = int(branch.n)
-
-    def rev(a, flip=False):
-        a = np.asarray(a)
-        out = a.copy()
-        out[:n] = -a[order] if flip else a[order]
-        return jnp.asarray(out)
-
-    fields = {
-        name: rev(getattr(branch, name), name == "tangent")
-        for name in ("u", "tangent", "multipliers", "stable", "det_error", "newton_steps")
-    }
-    measures = jax.tree.map(rev, branch.measures)
-    sp = branch.special
-    k = int(sp.n)
-
-    def rev_sp(a):
-        a = np.asarray(a)
-        if a.ndim == 0:
-            return jnp.asarray(a)
-        out = a.copy()
-        out[:k] = a[:k][::-1]
-        return jnp.asarray(out)
-
-    special = jax.tree.map(rev_sp, sp)
-    index = np.asarray(special.index).copy()
-    index[:k] = n - index[:k]
-    special = eqx.tree_at(lambda t: t.index, special, jnp.asarray(index))
-    return eqx.tree_at(
-        lambda b: (
-            b.u,
-            b.tangent,
-            b.multipliers,
-            b.stable,
-            b.det_error,
-            b.newton_steps,
-            b.measures,
-            b.special,
-        ),
-        branch,
-        (*fields.values(), measures, special),
-    )
-
-
-def _pad(a, length):
-    a = np.asarray(a)
-    if a.shape[0] >= length:
-        return jnp.asarray(a[:length])
-    fill = np.zeros((length - a.shape[0],) + a.shape[1:], dtype=a.dtype)
-    if np.issubdtype(a.dtype, np.inexact):
-        fill[...] = np.nan
-    return jnp.asarray(np.concatenate([a, fill]))
-
-
-def _merge_special(minus: SpecialPoints, plus: SpecialPoints, nm: int) -> SpecialPoints:
-    km, kp = int(minus.n), int(plus.n)
-    rev = np.arange(km - 1, -1, -1)
-
-    def cat(a, b):
-        a, b = np.asarray(a), np.asarray(b)
-        return a if a.ndim == 0 else np.concatenate([a[rev], b[:kp]])
-
-    index = np.concatenate(
-        [nm - np.asarray(minus.index)[rev], nm - 1 + np.asarray(plus.index)[:kp]]
-    ).astype(int)
-    cap = minus.kind.shape[0] + plus.kind.shape[0]
-    merged = jax.tree.map(lambda a, b: _pad(cat(a, b), cap) if np.ndim(a) else a, minus, plus)
-    kind = _pad(cat(minus.kind, plus.kind), cap)
-    kind = jnp.where(jnp.arange(cap) < km + kp, kind, -1)
-    return eqx.tree_at(
-        lambda s: (s.index, s.kind, s.n),
-        merged,
-        (_pad(index, cap), kind, jnp.asarray(km + kp)),
-    )
 
 
 def strobes(model: Model, s, period: int, cont: Continuation) -> np.ndarray:

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._both_ends import continue_from_both_ends
 from ._continuation import (
     Continuation,
     advance,
@@ -224,6 +225,7 @@ def frequency_response(
     chunk: int = DEFAULT_CHUNK,
     checkpoint: str | os.PathLike | None = None,
     parameter: str = "w",
+    both_ends: bool = True,
 ) -> FrequencyResponse:
     """The frequency-response curve of period-n orbits over w_min ≤ ω̄ ≤ w_max.
 
@@ -246,6 +248,12 @@ def frequency_response(
             with the same problem and settings resumes from it (a file from another
             problem is an error, never overwritten).
         parameter: the continued model parameter ("w", "Fm", "zeta", "ste_amp[0]", ...).
+        both_ends: also continue from the orbit at w_max downwards, concurrently (both CPU
+            cores), and join the two runs where they meet. Used for period-1 runs from the
+            default start without a checkpoint; if Newton from the linear steady state
+            finds no orbit at w_max, or the two runs never meet (that orbit lies on another
+            branch), the run from w_min goes on alone and the result is the same as with
+            both_ends=False.
 
     Returns:
         A FrequencyResponse. A run that stopped early (step too small, buffer full) is
@@ -288,26 +296,29 @@ def frequency_response(
         # correct it by Newton at fixed ω̄, so no transient has to be compiled. The first
         # chunk is long enough to settle that start; only if it fails does the transient
         # (find_orbit) run, and no checkpoint ever holds an unsettled start.
-        state = _normalised(_init(model, linear_state(model), n_periods, cont))
-        first = jnp.maximum(steps, jnp.asarray(cont.max_steps) + 1)
-        state = _advance(state, cont, first)
+        state = _linear_start(model, cont, steps, direction=1.0)
         if int(state.branch.n) == 0:
             state = start_from_orbit()
     elif state is None:
         state = start_from_orbit()
+    high = None
+    if both_ends and checkpoint is None and guess is None and n_periods == 1:
+        high = _linear_start(set_parameter(model, parameter, w_max), cont, steps, direction=-1.0)
+        high = high if int(high.branch.n) > 0 else None
 
     name = "ω̄" if parameter == "w" else parameter
     bar = _Progress(float(w_min), float(w_max), name, enabled=progress)
+
+    def after_chunk(low, high):
+        if checkpoint is not None:
+            _save(checkpoint, low, fingerprint)
+        bar.update(low, high)
+
     try:
         bar.update(state)
-        while not bool(state.done):
-            state = _advance(state, cont, steps)
-            if checkpoint is not None:
-                _save(checkpoint, state, fingerprint)
-            bar.update(state)
+        branch, _ = continue_from_both_ends(_advance, state, high, cont, steps, after_chunk)
     finally:
         bar.close()
-    branch = state.branch
     special = _special_points(branch, cont)
     response = FrequencyResponse(branch=branch, special=special, gear=gear, continuation=cont)
     if not response.ok:
@@ -325,6 +336,14 @@ def frequency_response(
     return response
 
 
+def _linear_start(model, cont, steps, direction: float):
+    """A run started from the closed-form linear steady state at the model's parameter
+    value, after its first chunk (long enough for Newton to settle the start at fixed
+    parameter; no point stored means it did not)."""
+    state = _normalised(_init(model, linear_state(model), 1, cont, jnp.asarray(direction)))
+    return _advance(state, cont, jnp.maximum(steps, jnp.asarray(cont.max_steps) + 1))
+
+
 class _Progress:
     """A tqdm bar over the range of the continued parameter, outside the compiled loop."""
 
@@ -340,17 +359,24 @@ class _Progress:
                 bar_format="{desc} {percentage:3.0f}%|{bar}| [{elapsed}]",
             )
 
-    def update(self, state) -> None:
+    def update(self, state, high=None) -> None:
+        """Show the run from the range start (and the one from its end, if any)."""
         if self.bar is None:
             return
         n = int(state.branch.n)
         if n == 0:
             return
         lam = float(state.branch.u[n - 1, 2])
-        self.best = max(self.best, min(1.0, max(0.0, (lam - self.lo) / self.span)))
-        self.bar.set_description_str(
-            f"frequency response: {self.name} = {lam:.4f}, {n} points", refresh=False
-        )
+        covered = (lam - self.lo) / self.span
+        where = f"{self.name} = {lam:.4f}"
+        if high is not None and int(high.branch.n) > 0:
+            n_high = int(high.branch.n)
+            lam_high = float(high.branch.u[n_high - 1, 2])
+            covered += (self.lo + self.span - lam_high) / self.span
+            n += n_high
+            where = f"{self.name} = {lam:.4f} and {lam_high:.4f}"
+        self.best = max(self.best, min(1.0, max(0.0, covered)))
+        self.bar.set_description_str(f"frequency response: {where}, {n} points", refresh=False)
         self.bar.update(round(1000 * self.best) - self.bar.n)
 
     def close(self) -> None:

@@ -35,8 +35,9 @@ import hypoid_jax as hj
 from hypoid_jax import cli
 from hypoid_jax._analysis import NO_IMPACT, SINGLE_SIDED
 from hypoid_jax._bifurcation import GRAZING_LOSS
-from hypoid_jax._branch_switching import extend, run_branch, truncate
+from hypoid_jax._branch_switching import run_branch
 from hypoid_jax._flow import period_map
+from hypoid_jax._joining import extend, truncate
 from hypoid_jax._lyapunov import lyapunov_exponents
 from hypoid_jax._transient import settle
 

@@ -81,7 +81,8 @@ def test_response_objects_are_consistent(response, frame):
     np.testing.assert_array_equal(frame["w"], np.asarray(b.u[:n, 2]))
     np.testing.assert_array_equal(frame["stable"], np.asarray(b.stable[:n]))
     assert frame["w"].iloc[0] == W_MIN
-    assert frame["w"].iloc[:-1].max() <= W_MAX < frame["w"].iloc[-1]  # ran past the end
+    # Reaches the end: at the orbit there, where the run from W_MAX down joined it.
+    assert frame["w"].iloc[:-1].max() < W_MAX == frame["w"].iloc[-1]
     assert frame.notna().all().all()  # valid rows only: no padding leaks into the table
     assert (frame["det_error"] < 1e-8).all()
     # The one special point of this range: the period doubling near ω̄ = 1.179.
@@ -286,12 +287,14 @@ def test_checkpoint_resume_gives_the_uninterrupted_branch(response, tmp_path, mo
         raise AssertionError("a resumed run must not search for the start orbit again")
 
     monkeypatch.setattr(_frc, "_advance", real_advance)
+    # (A run with a checkpoint is continued from the range start alone.)
+    uninterrupted = run(both_ends=False)
     monkeypatch.setattr(_frc, "_find_orbit", no_start)
     resumed = run(checkpoint=path)
-    assert leaves_equal(resumed.branch, response.branch)
-    assert leaves_equal(resumed.special, response.special)
+    assert leaves_equal(resumed.branch, uninterrupted.branch)
+    assert leaves_equal(resumed.special, uninterrupted.special)
     # A finished checkpoint is reusable as is; one from another problem is refused.
-    assert leaves_equal(run(checkpoint=path).branch, response.branch)
+    assert leaves_equal(run(checkpoint=path).branch, uninterrupted.branch)
     with pytest.raises(ValueError, match="another problem"):
         run(w_max=1.25, checkpoint=path)
 
