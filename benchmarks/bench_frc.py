@@ -7,6 +7,10 @@ grazing, peaks) detected and refined. Measured in one run:
 - JAX: compile time of the jitted continue_orbit + special_points (trace + lower + XLA
   compile) and, separately, the warm time of the compiled call (best of --reps, each ended
   by block_until_ready); its point and special-point counts;
+- JAX from both ends (frequency_response's default): the same curve continued from both
+  ends of the range at once, the chunked loop in two threads, joined where the runs meet;
+  its first call (compiling the chunk function) and warm time, and its special points
+  against the one-run curve's;
 - the SciPy baseline doing the same job: hypoid_jax.scipy_reference.continuation (DOP853
   with variational and ω̄-sensitivity equations, plain Newton, pseudo-arclength) over the
   same range with the same step limits and comparable tolerances (ODE rtol 1e-10, Newton
@@ -14,8 +18,8 @@ grazing, peaks) detected and refined. Measured in one run:
   its points refined by the same kind of regula falsi along the arclength, to the JAX run's
   refine_tol in ω̄. Timed together (the "same job" time) and the continuation alone; its
   point count and special points found (folds, stability changes);
-- the ratio SciPy same job / JAX warm, and per point (the JAX call also refines grazing
-  points and amplitude peaks, which SciPy does not look for);
+- the ratio SciPy same job / JAX warm (one run, and from both ends), and per point (the
+  JAX call also refines grazing points and amplitude peaks, which SciPy does not look for);
 - the refined folds of the two codes (each JAX fold to the nearest SciPy fold, max |Δω̄|),
   and likewise their stability changes (JAX period doublings, Neimark–Sacker and branch
   points against SciPy's changes of max |μ| − 1 off folds);
@@ -74,6 +78,7 @@ STABILITY = (PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT)
 W_RANGE = (0.2, 2.0)
 ODE_RTOL, ODE_ATOL, NEWTON_TOL = 1e-10, 1e-12, 1e-9
 DS, DS_MAX, CAPACITY = 0.02, 0.15, 512
+CHUNK = 16  # evaluations per call of the chunked loop (frequency_response's default)
 # --lazy: Continuation(lazy_measures=True), passed on to the fresh processes by the environment
 LAZY = os.environ.get("HYPOID_BENCH_LAZY") == "1"
 
@@ -134,6 +139,48 @@ def measure_jax(reps: int) -> dict:
         converged=bool(np.all(np.asarray(sp.converged[: int(sp.n)]))),
         result="successful" if branch.result == hj.RESULTS.successful else str(branch.result),
         s0=np.asarray(s),
+        fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == FOLD]),
+        stability_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[np.isin(kinds, STABILITY)]),
+    )
+
+
+def measure_both_ends(reps: int, s0) -> dict:
+    """The same curve continued from both ends at once, as frequency_response does by
+    default: the chunked loop (CHUNK evaluations per call) in two threads, the upper run
+    started from the linear steady state at the top of the range. The first call includes
+    compiling the chunk function; warm calls are timed like measure_jax's."""
+    from hypoid_jax._both_ends import continue_from_both_ends
+    from hypoid_jax._frc import _advance, _init, _linear_start, _normalised
+
+    model = hj.reference_gear().to_model(W_RANGE[0])
+    top = model.with_w(W_RANGE[1])
+    cont = settings()
+    steps = jnp.asarray(np.int64(CHUNK))
+
+    def run():
+        low = _normalised(_init(model, jnp.asarray(s0), 1, cont, jnp.asarray(1.0)))
+        high = _linear_start(top, cont, steps, direction=-1.0)
+        return continue_from_both_ends(_advance, low, high, cont, steps)
+
+    t0 = time.perf_counter()
+    branch, met = run()
+    first_s = time.perf_counter() - t0
+    times, cpus = [], []
+    for _ in range(reps):
+        t0, c0 = time.perf_counter(), time.process_time()
+        branch, met = run()
+        times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    sp = branch.special
+    kinds = np.asarray(sp.kind[: int(sp.n)])
+    return dict(
+        first_s=first_s,
+        warm_s=min(times),
+        warm_cpu=min(cpus),
+        met=met,
+        points=int(branch.n),
+        special=int(sp.n),
+        converged=bool(np.all(np.asarray(sp.converged[: int(sp.n)]))),
         fold_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[kinds == FOLD]),
         stability_w=np.sort(np.asarray(sp.u[: int(sp.n), 2])[np.isin(kinds, STABILITY)]),
     )
@@ -291,6 +338,26 @@ def main(argv=None):
         ),
         ("JAX warm per point", f"{j['warm_s'] / j['points'] * 1e3:.1f} ms", ""),
     ]
+    e = measure_both_ends(args.reps, j["s0"])
+    rows += [
+        (
+            "JAX from both ends, first call (compile + run)",
+            f"{e['first_s']:.2f} s",
+            "the chunked loop compiled afresh in this process",
+        ),
+        (
+            "JAX from both ends, warm (2 threads)",
+            f"{e['warm_s']:.2f} s",
+            f"CPU {e['warm_cpu']:.2f} s; {e['points']} points, {e['special']} special points,"
+            f" met: {e['met']}, all refined: {e['converged']}",
+        ),
+        (
+            "both ends vs one run: refined folds / stability changes",
+            f"{nearest_gap(e['fold_w'], j['fold_w']):.1e}",
+            f"/ {nearest_gap(e['stability_w'], j['stability_w']):.1e} max |Δω̄|;"
+            f" one-run warm / both-ends warm = {j['warm_s'] / e['warm_s']:.2f}",
+        ),
+    ]
     if not args.no_scipy:
         r = measure_scipy(j["s0"], float(settings().refine_tol))
         job = f"includes refinement of {r['special']} special points"
@@ -312,6 +379,11 @@ def main(argv=None):
                 "ratio SciPy / JAX warm (whole curve)",
                 f"{r['seconds'] / j['warm_s']:.1f}×",
                 f"CPU {r['cpu'] / j['warm_cpu']:.1f}×; SciPy {job}",
+            ),
+            (
+                "ratio SciPy / JAX from both ends (whole curve)",
+                f"{r['seconds'] / e['warm_s']:.1f}×",
+                f"CPU {r['cpu'] / e['warm_cpu']:.1f}×; SciPy one core, JAX two threads",
             ),
             (
                 "ratio SciPy / JAX per point",

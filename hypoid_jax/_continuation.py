@@ -230,6 +230,16 @@ class Branch(eqx.Module):
     def model_at(self, i) -> Model:
         return set_parameter(self.model, self.parameter, self.u[i, 2])
 
+    def replace(self, **changes) -> "Branch":
+        """The branch with the named fields replaced."""
+        return eqx.tree_at(
+            lambda b: tuple(getattr(b, name) for name in changes), self, tuple(changes.values())
+        )
+
+
+# The per-point buffers of a Branch besides the measures (row i: point i).
+POINT_FIELDS = ("u", "tangent", "multipliers", "stable", "det_error", "newton_steps")
+
 
 class _Point(eqx.Module):
     """A converged point with everything computed from its one evaluation."""
@@ -296,28 +306,12 @@ def _store(branch: Branch, p: _Point, steps, where) -> Branch:
     def put(buffer, value):
         return buffer.at[i].set(jnp.where(where, value, buffer[i]))
 
-    return eqx.tree_at(
-        lambda b: (
-            b.u,
-            b.tangent,
-            b.multipliers,
-            b.stable,
-            b.det_error,
-            b.newton_steps,
-            b.measures,
-            b.n,
-        ),
-        branch,
-        (
-            put(branch.u, p.u),
-            put(branch.tangent, p.tangent),
-            put(branch.multipliers, p.multipliers),
-            put(branch.stable, p.stable),
-            put(branch.det_error, p.det_error),
-            put(branch.newton_steps, steps),
-            jax.tree.map(put, branch.measures, p.measures),
-            branch.n + where.astype(int),
-        ),
+    values = dict(u=p.u, tangent=p.tangent, multipliers=p.multipliers, stable=p.stable)
+    values.update(det_error=p.det_error, newton_steps=steps)
+    return branch.replace(
+        **{name: put(getattr(branch, name), values[name]) for name in POINT_FIELDS},
+        measures=jax.tree.map(put, branch.measures, p.measures),
+        n=branch.n + where.astype(int),
     )
 
 

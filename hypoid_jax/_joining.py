@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._bifurcation import SpecialPoints
-from ._continuation import Branch
+from ._continuation import POINT_FIELDS, Branch
 
 # A point lies on a chord of the other run if its distance to the chord is below
 # L·(θ/4 + 0.01) (L the chord, θ the angle between its end tangents: an arc's sagitta is
@@ -68,10 +68,7 @@ def reversed_branch(branch: Branch) -> Branch:
         out[:n] = -a[order] if flip else a[order]
         return jnp.asarray(out)
 
-    fields = {
-        name: rev(getattr(branch, name), name == "tangent")
-        for name in ("u", "tangent", "multipliers", "stable", "det_error", "newton_steps")
-    }
+    fields = {name: rev(getattr(branch, name), name == "tangent") for name in POINT_FIELDS}
     measures = jax.tree.map(rev, branch.measures)
     sp = branch.special
     k = int(sp.n)
@@ -88,20 +85,7 @@ def reversed_branch(branch: Branch) -> Branch:
     index = np.asarray(special.index).copy()
     index[:k] = n - index[:k]
     special = eqx.tree_at(lambda t: t.index, special, jnp.asarray(index))
-    return eqx.tree_at(
-        lambda b: (
-            b.u,
-            b.tangent,
-            b.multipliers,
-            b.stable,
-            b.det_error,
-            b.newton_steps,
-            b.measures,
-            b.special,
-        ),
-        branch,
-        (*fields.values(), measures, special),
-    )
+    return branch.replace(**fields, measures=measures, special=special)
 
 
 def _merge_special(
@@ -153,7 +137,7 @@ def merge_opposite(minus: Branch, plus: Branch, shared: bool = True) -> Branch:
     n = nm + fwd.size
     pad = max(minus.u.shape[0], plus.u.shape[0]) * 2
     fields = {}
-    for name in ("u", "tangent", "multipliers", "stable", "det_error", "newton_steps"):
+    for name in POINT_FIELDS:
         joined = cat(getattr(minus, name), getattr(plus, name), flip=name == "tangent")
         fields[name] = _pad(joined, pad)
     measures = jax.tree.map(lambda a, b: _pad(cat(a, b), pad), minus.measures, plus.measures)
