@@ -159,22 +159,20 @@ def extend(head: Branch, tail: Branch) -> Branch:
     return merge_opposite(reversed_branch(head), tail)
 
 
-def meeting_segment(point, tangent, other: Branch) -> int | None:
+def meeting_segment(point, tangent, u, t) -> int | None:
     """j such that `point` (with unit `tangent`) lies on the chord between points j and
-    j + 1 of `other`, a run along the same curve in the opposite direction; None if it
-    lies on none."""
-    n = int(other.n)
-    if n < 2:
+    j + 1 of a path (points `u`, unit tangents `t`, NumPy) along the same curve in the
+    opposite direction; None if it lies on none."""
+    if len(u) < 2:
         return None
-    u, t = np.asarray(other.u[:n]), np.asarray(other.tangent[:n])
     a, chord = u[:-1], u[1:] - u[:-1]
     length2 = np.sum(chord**2, axis=1)
     safe = np.where(length2 > 0, length2, 1.0)
-    tau = np.sum((np.asarray(point) - a) * chord, axis=1) / safe
-    distance = np.linalg.norm(np.asarray(point) - (a + tau[:, None] * chord), axis=1)
+    tau = np.sum((point - a) * chord, axis=1) / safe
+    distance = np.linalg.norm(point - (a + tau[:, None] * chord), axis=1)
     turn = np.arccos(np.clip(np.sum(t[:-1] * t[1:], axis=1), -1.0, 1.0))
     tol = np.sqrt(length2) * (turn / 4 + _SAGITTA_MARGIN)
-    opposed = (t[:-1] @ -np.asarray(tangent) > _OPPOSED) & (t[1:] @ -np.asarray(tangent) > _OPPOSED)
+    opposed = (t[:-1] @ -tangent > _OPPOSED) & (t[1:] @ -tangent > _OPPOSED)
     on = (length2 > 0) & (tau >= 0) & (tau <= 1) & (distance <= tol) & opposed
     hits = np.flatnonzero(on)
     return int(hits[0]) if hits.size else None

@@ -96,7 +96,7 @@ def test_join_of_two_overlapping_cuts_restores_the_branch(single):
 
 
 def test_runs_that_never_meet_give_the_run_from_the_start(single, monkeypatch):
-    monkeypatch.setattr(_both_ends, "joined_where_met", lambda low, high: None)
+    monkeypatch.setattr(_both_ends, "junction", lambda *args: None)
     alone = run(both_ends=True)
     n = int(single.branch.n)
     assert int(alone.branch.n) == n
