@@ -184,12 +184,12 @@ def join_met(first: Branch, second: Branch, j: int) -> Branch:
 
     Each run has refined the special points between its own points; the junction's
     bracket (last point of `first`, point j of `second`) lies inside the bracket [j, j + 1]
-    of `second`, whose special points are kept if they lie beyond the junction.
+    of `second`, whose special points are kept if they lie beyond the junction. The result
+    keeps `second`'s model and result code; the caller sets what the joined run means.
     """
     n_first = int(first.n)
     end, direction = np.asarray(first.u[n_first - 1]), np.asarray(first.tangent[n_first - 1])
     sp = second.special
     beyond = (np.asarray(sp.u) - end) @ direction > 0
     tail = truncate(second, j + 1, also_special=(np.asarray(sp.index) == j + 1) & beyond)
-    joined = merge_opposite(reversed_branch(first), reversed_branch(tail), shared=False)
-    return eqx.tree_at(lambda b: b.model, joined, first.model)
+    return merge_opposite(reversed_branch(first), reversed_branch(tail), shared=False)

@@ -18,7 +18,7 @@ _TABLEAU = diffrax.Dopri8.tableau
 _NODES = np.concatenate([[0.0], _TABLEAU.c])
 
 
-def weighted_sum(weights, values):
+def _weighted_sum(weights, values):
     """Σ w_i v_i over the nonzero weights (trace-time constants)."""
     return sum(float(w) * v for w, v in zip(weights, values, strict=True) if w != 0.0)
 
@@ -41,12 +41,12 @@ class UnrolledDopri8(diffrax.Dopri8):
             f0 = jax.lax.cond(made_jump, lambda: terms.vf(t0, y0, args), lambda: f0)
         fields = [f0]
         for node, row in zip(_NODES[1:], _TABLEAU.a_lower, strict=True):
-            slope = weighted_sum(row, fields)
+            slope = _weighted_sum(row, fields)
             fields.append(terms.vf(t0 + float(node) * h, y0 + h * slope, args))
         # Weighted sums written out, not as a product with the stage matrix: XLA runs a dot
         # as its own kernel, and on a 2-vector (with its tangents) the launch is the cost.
-        y1 = y0 + h * weighted_sum(_TABLEAU.b_sol, fields)
-        y_error = h * weighted_sum(_TABLEAU.b_error, fields)
+        y1 = y0 + h * _weighted_sum(_TABLEAU.b_sol, fields)
+        y_error = h * _weighted_sum(_TABLEAU.b_error, fields)
         k = h * jnp.stack(fields)  # stage increments, as diffrax's dense output expects
         # The last stage sits at (t1, y1) (its row of a is b_sol): it starts the next step.
         return y1, y_error, dict(y0=y0, y1=y1, k=k), fields[-1], diffrax.RESULTS.successful
