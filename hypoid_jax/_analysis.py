@@ -97,24 +97,29 @@ def _stationary_point(model, integrator, t, y, lo, hi, fn):
     )
 
 
-def _extreme(model, integrator, stats: OrbitStatistics, row):
-    """Extreme of X: where X' = 0, from the best candidate."""
-    t, y, _, lo, hi = stats.seed(row)
-    _, y = _stationary_point(model, integrator, t, y, lo, hi, lambda t_, y_: y_[0])
-    return y[0]
+def _located_extremes(model, integrator, stats: OrbitStatistics):
+    """(x_max, x_min, force_max) located on the orbit from their best candidates: where
+    X' = 0 for the extremes of X, where dF/dθ = 0 for the elastic mesh force κ(θ)·fb(X).
 
+    The three are one Newton along the orbit, vmapped over the candidates, rather than three
+    (a third of the code to trace and compile; the arithmetic is negligible). The force is
+    fb restricted to its candidate's region, smooth along that region's flow, and never below
+    the best step end's value (e.g. when the maximum sits at a switch).
+    """
+    best = stats.best  # rows X_MAX, X_MIN, FORCE_MAX: [value, θ, X, X', θ_lo, θ_hi]
+    is_force = jnp.arange(best.shape[0]) == FORCE_MAX
 
-def _force_peak(model, integrator, stats: OrbitStatistics):
-    """Largest elastic mesh force κ(θ)·fb(X): where dF/dθ = 0, from the best step end
-    (never below that end's value, e.g. when the maximum sits at a switch)."""
-    t0, y0, best, lo, hi = stats.seed(FORCE_MAX)
-    region = region_of(y0)
+    def locate(t0, y0, lo, hi, force_row):
+        region = region_of(y0)
 
-    def force(t, y):  # fb restricted to the candidate's region: smooth along its flow
-        return model.kappa(t) * region_backlash(y[0], region)
+        def value(t, y):
+            return jnp.where(force_row, model.kappa(t) * region_backlash(y[0], region), y[0])
 
-    t, y = _stationary_point(model, integrator, t0, y0, lo, hi, force)
-    return jnp.maximum(best, force(t, y))
+        t, y = _stationary_point(model, integrator, t0, y0, lo, hi, value)
+        return value(t, y)
+
+    located = jax.vmap(locate)(best[:, 1], best[:, 2:4], best[:, 4], best[:, 5], is_force)
+    return located[X_MAX], located[X_MIN], jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])
 
 
 def measures_from_flow(
@@ -127,15 +132,14 @@ def measures_from_flow(
     mean = q[0]
     h = N_HARMONICS - 1
     coefficients = 2.0 * (q[2 : 2 + h] - 1j * q[2 + h :])  # as 2·rfft/N of dense samples
-    x_max = _extreme(model, integrator, stats, X_MAX)
-    x_min = _extreme(model, integrator, stats, X_MIN)
+    x_max, x_min, force_max = _located_extremes(model, integrator, stats)
     return Measures(
         x_max=x_max,
         x_min=x_min,
         amplitude=0.5 * (x_max - x_min),
         mean=mean,
         rms=jnp.sqrt(jnp.maximum(q[1] - (mean - stats.x_ref) ** 2, 0.0)),
-        force_max=_force_peak(model, integrator, stats),
+        force_max=force_max,
         force_min=stats.force_min,
         accel_max=stats.accel_max,
         regime=contact_regime(flow),

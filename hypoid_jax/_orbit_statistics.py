@@ -112,12 +112,6 @@ class OrbitStatistics(eqx.Module):
         empty = cls(jnp.zeros(q), lax.stop_gradient(y[0]), best, jnp.inf, 0.0, n_periods)
         return empty.offer(t, y, args, dtmax)
 
-    def seed(self, row):
-        """(θ, state, value, θ_lo, θ_hi) of the best candidate of one row."""
-        sign = -1.0 if row == X_MIN else 1.0
-        b = self.best[row]
-        return b[1], b[2:4], sign * b[0], b[4], b[5]
-
     def _take(self, candidate, force, accel, ok) -> "OrbitStatistics":
         better = ok & (candidate[:, 0] > self.best[:, 0])
         return eqx.tree_at(
