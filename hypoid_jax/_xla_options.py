@@ -1,62 +1,73 @@
-"""XLA's CPU option for small while loops, set before JAX starts its backend.
+"""XLA CPU options for the package's small loops, set before JAX starts its backend.
 
 The period map is nested while loops of small scalar work (Runge–Kutta steps on [X, X'] and
-its tangents). XLA's CPU runtime runs each fused kernel of a loop body as a separate task,
-~100–200 ns apiece and ~100 per step, unless the loop touches fewer bytes than
-`xla_cpu_small_while_loop_byte_threshold` (default 1 KiB): such a loop is compiled into one
-function. The integration loops touch a few KiB, so the default misses them; with the
-threshold at 1 MB a measured evaluation at ω̄ 0.7 took 0.53 ms instead of 1.15 ms and the
-reference curve 0.21 s instead of 0.55 s (benchmarks/bench_frc.py, same machine). Loops
-that call library routines (LAPACK) are never merged, whatever the threshold.
+its tangents), which XLA's CPU defaults serve badly in two ways (measured on the reference
+curve, benchmarks/bench_frc.py and a fresh-process `frequency_response`, same machine):
 
-XLA reads the option once, when JAX starts its backend, so it is put into XLA_FLAGS when the
-package is imported. A threshold the user set in XLA_FLAGS is left alone (setting it to
-1024 restores XLA's default); other backends ignore the option.
+- Run time. XLA's CPU runtime runs each fused kernel of a loop body as a separate task,
+  ~100–200 ns apiece and ~100 per step, unless the loop touches fewer bytes than
+  `xla_cpu_small_while_loop_byte_threshold` (default 1 KiB): such a loop is compiled into
+  one function. The integration loops touch a few KiB; with the threshold at 1 MB a measured
+  evaluation at ω̄ 0.7 took 0.53 ms instead of 1.15 ms and the curve 0.21 s instead of
+  0.55 s. (Loops that call library routines, LAPACK, are never merged.)
+- Compile time. The MLIR fusion emitters (`xla_cpu_use_fusion_emitters`) compile the ~200
+  small fusions of the continuation loop more slowly than the classic emitter, which gives
+  the same run time: the first `frequency_response` in a fresh process took 13.0–14.0 s
+  instead of 16.7–18.5 s with them off.
+
+XLA reads these once, when JAX starts its backend, so they are put into XLA_FLAGS when the
+package is imported. Any of them that the user set in XLA_FLAGS is left alone (e.g.
+`--xla_cpu_use_fusion_emitters=true` restores XLA's default); other backends ignore them.
 """
 
 import os
 import warnings
 
-OPTION = "xla_cpu_small_while_loop_byte_threshold"
-THRESHOLD = 1_000_000
+# Flags of their own, and entries of the one map flag --xla_backend_extra_options.
+FLAGS = {"xla_cpu_use_fusion_emitters": "false"}
+EXTRA_OPTIONS = {"xla_cpu_small_while_loop_byte_threshold": "1000000"}
 _EXTRA = "--xla_backend_extra_options="
 
 
-def with_small_loop_threshold(flags: str, threshold: int = THRESHOLD) -> str:
-    """XLA_FLAGS with the small-loop threshold added (unchanged if it names one already).
+def with_options(flags: str) -> str:
+    """XLA_FLAGS with the package's options added, except those it names already.
 
-    `xla_backend_extra_options` is one flag holding a comma-separated map: the option joins
+    `xla_backend_extra_options` is one flag holding a comma-separated map: its entries join
     an existing one rather than adding a second flag, which would replace the first.
     """
-    if OPTION in flags:
-        return flags
-    entry = f"{OPTION}={threshold}"
     words = flags.split()
-    for i, word in enumerate(words):
-        if word.startswith(_EXTRA):
-            words[i] = f"{word},{entry}" if word != _EXTRA else word + entry
-            return " ".join(words)
-    return " ".join(words + [_EXTRA + entry])
+    words += [f"--{name}={value}" for name, value in FLAGS.items() if name not in flags]
+    entries = ",".join(f"{k}={v}" for k, v in EXTRA_OPTIONS.items() if k not in flags)
+    if entries:
+        for i, word in enumerate(words):
+            if word.startswith(_EXTRA):
+                words[i] = f"{word},{entries}" if word != _EXTRA else word + entries
+                break
+        else:
+            words.append(_EXTRA + entries)
+    return " ".join(words)
 
 
 def apply() -> bool:
-    """Put the option into XLA_FLAGS if the backend has not started; True if it is in effect.
+    """Put the options into XLA_FLAGS if the backend has not started; True if they are in.
 
-    If JAX already ran something in this process, the option cannot take effect: a warning
-    says how to get it (import hypoid_jax first), and XLA_FLAGS is left as it is.
+    If JAX already ran something in this process they cannot take effect: a warning says
+    how to get them (import hypoid_jax first), and XLA_FLAGS is left as it is.
     """
     flags = os.environ.get("XLA_FLAGS", "")
-    if OPTION in flags:
+    full = with_options(flags)
+    if full == " ".join(flags.split()):
         return True
     if _backend_started():
         warnings.warn(
             "JAX started before hypoid_jax was imported, so XLA runs the integration loops"
-            " kernel by kernel (about 2x slower on CPU). Import hypoid_jax before running"
-            f" any JAX computation, or set XLA_FLAGS={_EXTRA}{OPTION}={THRESHOLD}.",
+            " kernel by kernel (about 2x slower on CPU) and compiles them more slowly."
+            " Import hypoid_jax before running any JAX computation, or start Python with"
+            f" XLA_FLAGS='{with_options('')}'.",
             stacklevel=3,
         )
         return False
-    os.environ["XLA_FLAGS"] = with_small_loop_threshold(flags)
+    os.environ["XLA_FLAGS"] = full
     return True
 
 

@@ -1,4 +1,4 @@
-"""The XLA small-loop option: how it joins the user's XLA_FLAGS, and that it is in effect."""
+"""The XLA CPU options: how they join the user's XLA_FLAGS, and that they are in effect."""
 
 import os
 
@@ -7,33 +7,36 @@ import jax.numpy as jnp
 
 from hypoid_jax import _xla_options as xo
 
-ENTRY = f"{xo.OPTION}={xo.THRESHOLD}"
+OWN = " ".join(f"--{k}={v}" for k, v in xo.FLAGS.items())
+ENTRIES = ",".join(f"{k}={v}" for k, v in xo.EXTRA_OPTIONS.items())
 
 
-def test_the_option_joins_existing_flags():
-    assert xo.with_small_loop_threshold("") == f"--xla_backend_extra_options={ENTRY}"
-    assert (
-        xo.with_small_loop_threshold("--xla_force_host_platform_device_count=2")
-        == f"--xla_force_host_platform_device_count=2 --xla_backend_extra_options={ENTRY}"
+def test_the_options_join_existing_flags():
+    assert xo.with_options("") == f"{OWN} --xla_backend_extra_options={ENTRIES}"
+    assert xo.with_options("--xla_force_host_platform_device_count=2") == (
+        f"--xla_force_host_platform_device_count=2 {OWN} --xla_backend_extra_options={ENTRIES}"
     )
     # one map flag: a second --xla_backend_extra_options would replace the user's entries
-    assert (
-        xo.with_small_loop_threshold("--xla_backend_extra_options=a=1 --other=3")
-        == f"--xla_backend_extra_options=a=1,{ENTRY} --other=3"
+    assert xo.with_options("--xla_backend_extra_options=a=1 --other=3") == (
+        f"--xla_backend_extra_options=a=1,{ENTRIES} --other=3 {OWN}"
     )
-    assert xo.with_small_loop_threshold("--xla_backend_extra_options=") == (
-        f"--xla_backend_extra_options={ENTRY}"
+    assert xo.with_options("--xla_backend_extra_options=") == (
+        f"--xla_backend_extra_options={ENTRIES} {OWN}"
     )
 
 
-def test_a_threshold_the_user_set_is_kept():
-    mine = f"--xla_backend_extra_options={xo.OPTION}=1024"
-    assert xo.with_small_loop_threshold(mine) == mine
+def test_options_the_user_set_are_kept():
+    mine = (
+        "--xla_cpu_use_fusion_emitters=true"
+        " --xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1024"
+    )
+    assert xo.with_options(mine) == mine
+    assert xo.with_options(xo.with_options("--a=1")) == xo.with_options("--a=1")
 
 
-def test_the_option_is_in_this_process_and_xla_accepts_it():
+def test_the_options_are_in_this_process_and_xla_accepts_them():
     # imported before the backend started (conftest imports jax but computes nothing)
-    assert xo.OPTION in os.environ["XLA_FLAGS"]
+    assert xo.with_options(os.environ["XLA_FLAGS"]) == " ".join(os.environ["XLA_FLAGS"].split())
 
     def count_down(n):
         return jax.lax.while_loop(lambda c: c[0] > 0, lambda c: (c[0] - 1, c[1] + c[0]), (n, 0))
