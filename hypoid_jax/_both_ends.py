@@ -18,7 +18,6 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._continuation import REFINE, Branch, ContinuationState
@@ -102,7 +101,7 @@ def continue_from_both_ends(
     """
 
     def chunk(state, evaluations):
-        return jax.block_until_ready(advance(state, cont, jnp.asarray(np.int64(evaluations))))
+        return jax.block_until_ready(advance(state, cont, jax.device_put(np.int64(evaluations))))
 
     steps = minimum = int(steps)
     travelled = None

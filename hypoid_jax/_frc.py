@@ -290,7 +290,7 @@ def frequency_response(
             )
         return _normalised(_init(model, orbit.s, n_periods, cont))
 
-    steps = jnp.asarray(np.int64(chunk))
+    steps = jax.device_put(np.int64(chunk))
     if state is None and guess is None and n_periods == 1:
         # Start from the closed-form linear steady state: the loop's first evaluations
         # correct it by Newton at fixed ω̄, so no transient has to be compiled. The first
@@ -340,8 +340,16 @@ def _linear_start(model, cont, steps, direction: float):
     """A run started from the closed-form linear steady state at the model's parameter
     value, after its first chunk (long enough for Newton to settle the start at fixed
     parameter; no point stored means it did not)."""
-    state = _normalised(_init(model, linear_state(model), 1, cont, jnp.asarray(direction)))
-    return _advance(state, cont, jnp.maximum(steps, jnp.asarray(cont.max_steps) + 1))
+    state = _normalised(_init_linear(model, cont, jnp.asarray(direction)))
+    first = max(int(steps), int(cont.max_steps) + 1)
+    return _advance(state, cont, jax.device_put(np.int64(first)))
+
+
+@eqx.filter_jit
+def _init_linear(model, cont, direction):
+    # One compiled call: the closed form's dozen small operations, run eagerly, would each
+    # compile on their own in a fresh process.
+    return init(model, linear_state(model), 1, cont, direction)
 
 
 class _Progress:
@@ -390,7 +398,7 @@ class _Progress:
 def _normalised(state):
     """The state with plain (not weakly typed) array leaves, as a reloaded one has, so that
     fresh and resumed runs share one compilation of `advance`."""
-    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), state)
+    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)), state)
 
 
 def _state_shape(model, cont, n_periods):
@@ -460,7 +468,7 @@ def _load(path, shape, fingerprint: str):
             f"checkpoint {os.fspath(path)} was written by another version of hypoid_jax;"
             " delete it to start afresh"
         )
-    return jax.tree.unflatten(treedef, [jnp.asarray(a) for a in leaves])
+    return jax.tree.unflatten(treedef, [jax.device_put(a) for a in leaves])
 
 
 __all__ = [

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._bifurcation import SpecialPoints
@@ -23,14 +22,19 @@ from ._continuation import POINT_FIELDS, Branch
 _SAGITTA_MARGIN, _OPPOSED = 0.01, 0.8
 
 
+def _on_device(a):
+    """A NumPy value as a JAX array (device_put: jnp.asarray compiles a copy per shape)."""
+    return jax.device_put(np.asarray(a))
+
+
 def _pad(a, length):
     a = np.asarray(a)
     if a.shape[0] >= length:
-        return jnp.asarray(a[:length])
+        return _on_device(a[:length])
     fill = np.zeros((length - a.shape[0],) + a.shape[1:], dtype=a.dtype)
     if np.issubdtype(a.dtype, np.inexact):
         fill[...] = np.nan
-    return jnp.asarray(np.concatenate([a, fill]))
+    return _on_device(np.concatenate([a, fill]))
 
 
 def _select_special(sp: SpecialPoints, keep) -> SpecialPoints:
@@ -40,10 +44,10 @@ def _select_special(sp: SpecialPoints, keep) -> SpecialPoints:
 
     def pick(a):
         a = np.asarray(a)
-        return jnp.asarray(a if a.ndim == 0 else a[order])
+        return _on_device(a if a.ndim == 0 else a[order])
 
     special = jax.tree.map(pick, sp)
-    return eqx.tree_at(lambda s: s.n, special, jnp.asarray(int(keep.sum())))
+    return eqx.tree_at(lambda s: s.n, special, _on_device(int(keep.sum())))
 
 
 def truncate(branch: Branch, n: int, also_special=None) -> Branch:
@@ -54,7 +58,7 @@ def truncate(branch: Branch, n: int, also_special=None) -> Branch:
     if also_special is not None:
         keep |= np.asarray(also_special)
     special = _select_special(sp, keep)
-    return eqx.tree_at(lambda b: (b.special, b.n), branch, (special, jnp.asarray(n)))
+    return eqx.tree_at(lambda b: (b.special, b.n), branch, (special, _on_device(n)))
 
 
 def reversed_branch(branch: Branch) -> Branch:
@@ -66,7 +70,7 @@ def reversed_branch(branch: Branch) -> Branch:
         a = np.asarray(a)
         out = a.copy()
         out[:n] = -a[order] if flip else a[order]
-        return jnp.asarray(out)
+        return _on_device(out)
 
     fields = {name: rev(getattr(branch, name), name == "tangent") for name in POINT_FIELDS}
     measures = jax.tree.map(rev, branch.measures)
@@ -76,15 +80,15 @@ def reversed_branch(branch: Branch) -> Branch:
     def rev_sp(a):
         a = np.asarray(a)
         if a.ndim == 0:
-            return jnp.asarray(a)
+            return _on_device(a)
         out = a.copy()
         out[:k] = a[:k][::-1]
-        return jnp.asarray(out)
+        return _on_device(out)
 
     special = jax.tree.map(rev_sp, sp)
     index = np.asarray(special.index).copy()
     index[:k] = n - index[:k]
-    special = eqx.tree_at(lambda t: t.index, special, jnp.asarray(index))
+    special = eqx.tree_at(lambda t: t.index, special, _on_device(index))
     return branch.replace(**fields, measures=measures, special=special)
 
 
@@ -104,12 +108,12 @@ def _merge_special(
     ).astype(int)
     cap = minus.kind.shape[0] + plus.kind.shape[0]
     merged = jax.tree.map(lambda a, b: _pad(cat(a, b), cap) if np.ndim(a) else a, minus, plus)
-    kind = _pad(cat(minus.kind, plus.kind), cap)
-    kind = jnp.where(jnp.arange(cap) < km + kp, kind, -1)
+    kind = np.asarray(_pad(cat(minus.kind, plus.kind), cap))
+    kind = _on_device(np.where(np.arange(cap) < km + kp, kind, -1))
     return eqx.tree_at(
         lambda s: (s.index, s.kind, s.n),
         merged,
-        (_pad(index, cap), kind, jnp.asarray(km + kp)),
+        (_pad(index, cap), kind, _on_device(km + kp)),
     )
 
 
@@ -132,7 +136,7 @@ def merge_opposite(minus: Branch, plus: Branch, shared: bool = True) -> Branch:
     def cat(a, b, flip=False):
         a, b = np.asarray(a), np.asarray(b)
         head = -a[rev] if flip else a[rev]
-        return jnp.asarray(np.concatenate([head, b[fwd]]))
+        return _on_device(np.concatenate([head, b[fwd]]))
 
     n = nm + fwd.size
     pad = max(minus.u.shape[0], plus.u.shape[0]) * 2
@@ -146,7 +150,7 @@ def merge_opposite(minus: Branch, plus: Branch, shared: bool = True) -> Branch:
         **fields,
         measures=measures,
         special=special,
-        n=jnp.asarray(n),
+        n=_on_device(n),
         result=plus.result,
         model=plus.model,
         n_periods=plus.n_periods,
