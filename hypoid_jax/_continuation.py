@@ -98,8 +98,9 @@ class Continuation(eqx.Module):
         refine_max_iter: Illinois iteration cap per special point.
         integrator: the period-map settings.
         chord_newton: after a full Newton update of moderate size, take the next updates
-            with the same Jacobian and the primal flow alone (static; on by default). Costs
-            a primal copy of the integrator to compile.
+            with the same Jacobian and the primal flow alone (static; off by default). It
+            costs a primal copy of the integrator to compile: measured on the reference
+            curve, 14 % less warm time for 1.9 s more compiling in a fresh process (16 %).
         lazy_measures: gather the orbit statistics only at Newton iterates that may be the
             converged one (static). It costs a copy of the integrator without statistics to
             compile.
@@ -124,7 +125,7 @@ class Continuation(eqx.Module):
     refine_max_iter: int = 40
     integrator: Integrator = Integrator()
     lazy_measures: bool = eqx.field(static=True, default=False)
-    chord_newton: bool = eqx.field(static=True, default=True)
+    chord_newton: bool = eqx.field(static=True, default=False)
 
 
 class Evaluation(eqx.Module):

@@ -606,12 +606,13 @@ def test_vmap_over_parameter_sets_whole_curve():
 
 
 @pytest.mark.parametrize(
-    "shortcut", [{"chord_newton": False}, {"lazy_measures": True}], ids=["plain", "lazy"]
+    "shortcut", [{"chord_newton": True}, {"lazy_measures": True}], ids=["chord", "lazy"]
 )
 def test_evaluation_shortcuts_do_not_change_the_results(reference, shortcut):
-    """The default run (chord updates between full Newton evaluations) finds the same special
-    points as plain Newton (a full evaluation at every iterate) and as lazy measures (orbit
-    statistics only at iterates that may converge): λ to 1e-9, the state to 1e-7. Measured:
+    """The default run (plain Newton: a full evaluation at every iterate) finds the same
+    special points as chord updates (the primal flow alone between full evaluations) and as
+    lazy measures (orbit statistics only at iterates that may converge): λ to 1e-9, the state
+    to 1e-7. Measured (chord runs against plain ones):
     λ ≤ 3e-10, the state ≤ 1.4e-8 (at folds, where a run with 100× tighter tolerances is
     itself 3.5e-8 away from either). The Newton paths, and so the step sizes and the points
     in between, differ slightly."""
