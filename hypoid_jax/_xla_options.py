@@ -59,6 +59,10 @@ def apply() -> bool:
     if full == " ".join(flags.split()):
         return True
     if _backend_started():
+        import jax
+
+        if jax.default_backend() != "cpu":  # the options concern the CPU backend only
+            return False
         warnings.warn(
             "JAX started before hypoid_jax was imported, so XLA runs the integration loops"
             " kernel by kernel (about 2x slower on CPU) and compiles them more slowly."
