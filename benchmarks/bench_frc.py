@@ -155,7 +155,7 @@ def measure_both_ends(reps: int, s0) -> dict:
     model = hj.reference_gear().to_model(W_RANGE[0])
     top = model.with_w(W_RANGE[1])
     cont = settings()
-    steps = jnp.asarray(np.int64(CHUNK))
+    steps = CHUNK
 
     def run():
         low = _normalised(_init(model, jnp.asarray(s0), 1, cont, jnp.asarray(1.0)))

@@ -9,7 +9,7 @@ import jax as _jax
 
 from . import _xla_options
 
-_xla_options.apply()  # before JAX starts its backend: XLA reads the option only then
+_xla_options.apply()  # before JAX starts its backend: XLA reads the options only then
 _jax.config.update("jax_enable_x64", True)
 
 from ._analysis import (  # noqa: E402

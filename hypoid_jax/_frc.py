@@ -290,20 +290,19 @@ def frequency_response(
             )
         return _normalised(_init(model, orbit.s, n_periods, cont))
 
-    steps = jax.device_put(np.int64(chunk))
     if state is None and guess is None and n_periods == 1:
         # Start from the closed-form linear steady state: the loop's first evaluations
         # correct it by Newton at fixed ω̄, so no transient has to be compiled. The first
         # chunk is long enough to settle that start; only if it fails does the transient
         # (find_orbit) run, and no checkpoint ever holds an unsettled start.
-        state = _linear_start(model, cont, steps, direction=1.0)
+        state = _linear_start(model, cont, chunk, direction=1.0)
         if int(state.branch.n) == 0:
             state = start_from_orbit()
     elif state is None:
         state = start_from_orbit()
     high = None
     if both_ends and checkpoint is None and guess is None and n_periods == 1:
-        high = _linear_start(set_parameter(model, parameter, w_max), cont, steps, direction=-1.0)
+        high = _linear_start(set_parameter(model, parameter, w_max), cont, chunk, direction=-1.0)
         high = high if int(high.branch.n) > 0 else None
 
     name = "ω̄" if parameter == "w" else parameter
@@ -316,7 +315,7 @@ def frequency_response(
 
     try:
         bar.update(state)
-        branch, _ = continue_from_both_ends(_advance, state, high, cont, steps, after_chunk)
+        branch, _ = continue_from_both_ends(_advance, state, high, cont, chunk, after_chunk)
     finally:
         bar.close()
     special = _special_points(branch, cont)
@@ -336,12 +335,12 @@ def frequency_response(
     return response
 
 
-def _linear_start(model, cont, steps, direction: float):
+def _linear_start(model, cont, steps: int, direction: float):
     """A run started from the closed-form linear steady state at the model's parameter
-    value, after its first chunk (long enough for Newton to settle the start at fixed
-    parameter; no point stored means it did not)."""
-    state = _normalised(_init_linear(model, cont, jnp.asarray(direction)))
-    first = max(int(steps), int(cont.max_steps) + 1)
+    value, after its first chunk of at least `steps` evaluations (long enough for Newton to
+    settle the start at fixed parameter; no point stored means it did not)."""
+    state = _normalised(_init_linear(model, cont, jax.device_put(np.float64(direction))))
+    first = max(steps, int(cont.max_steps) + 1)
     return _advance(state, cont, jax.device_put(np.int64(first)))
 
 

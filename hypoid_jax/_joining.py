@@ -27,14 +27,19 @@ def _on_device(a):
     return jax.device_put(np.asarray(a))
 
 
-def _pad(a, length):
+def _padded(a, length):
+    """The first `length` rows of a, padded with NaN (0 for integers) to that length."""
     a = np.asarray(a)
     if a.shape[0] >= length:
-        return _on_device(a[:length])
+        return a[:length]
     fill = np.zeros((length - a.shape[0],) + a.shape[1:], dtype=a.dtype)
     if np.issubdtype(a.dtype, np.inexact):
         fill[...] = np.nan
-    return _on_device(np.concatenate([a, fill]))
+    return np.concatenate([a, fill])
+
+
+def _pad(a, length):
+    return _on_device(_padded(a, length))
 
 
 def _select_special(sp: SpecialPoints, keep) -> SpecialPoints:
@@ -108,7 +113,7 @@ def _merge_special(
     ).astype(int)
     cap = minus.kind.shape[0] + plus.kind.shape[0]
     merged = jax.tree.map(lambda a, b: _pad(cat(a, b), cap) if np.ndim(a) else a, minus, plus)
-    kind = np.asarray(_pad(cat(minus.kind, plus.kind), cap))
+    kind = _padded(cat(minus.kind, plus.kind), cap)
     kind = _on_device(np.where(np.arange(cap) < km + kp, kind, -1))
     return eqx.tree_at(
         lambda s: (s.index, s.kind, s.n),
@@ -136,7 +141,7 @@ def merge_opposite(minus: Branch, plus: Branch, shared: bool = True) -> Branch:
     def cat(a, b, flip=False):
         a, b = np.asarray(a), np.asarray(b)
         head = -a[rev] if flip else a[rev]
-        return _on_device(np.concatenate([head, b[fwd]]))
+        return np.concatenate([head, b[fwd]])
 
     n = nm + fwd.size
     pad = max(minus.u.shape[0], plus.u.shape[0]) * 2
