@@ -1,5 +1,7 @@
 """Response measures of a periodic orbit, non-dimensional and in physical units."""
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -78,23 +80,18 @@ def _along_flow(fn, args):
 
 
 def _stationary_point(model, integrator, t, y, lo, hi, fn):
-    """State where d fn/dθ = 0 in [lo, hi], from a candidate (t, y): Newton with real solver
-    steps on the root's quadratic Taylor model (exact derivatives along the flow by nested
-    JVPs, so two iterations converge from a step away)."""
+    """State where d fn(model, θ, y)/dθ = 0 in [lo, hi], from a candidate (t, y): Newton with
+    real solver steps on the root's quadratic Taylor model (exact derivatives along the flow
+    by nested JVPs, so two iterations converge from a step away)."""
+
+    def residual(t_, y_, args, dy):  # args: the model (derivatives stopped, usually), region
+        g = _along_flow(functools.partial(fn, args[0]), args)
+        g1 = _along_flow(g, args)
+        g2 = _along_flow(g1, args)
+        return g(t_, y_), g1(t_, y_), g2(t_, y_)
+
     args = (model, region_of(y))
-    g = _along_flow(fn, args)
-    g1 = _along_flow(g, args)
-    g2 = _along_flow(g1, args)
-    return newton_along_orbit(
-        integrator,
-        args,
-        t,
-        y,
-        lo,
-        hi,
-        lambda t_, y_, dy: (g(t_, y_), g1(t_, y_), g2(t_, y_)),
-        _EXTREMUM_NEWTON_STEPS,
-    )
+    return newton_along_orbit(integrator, args, t, y, lo, hi, residual, _EXTREMUM_NEWTON_STEPS)
 
 
 def _located_extremes(model, integrator, stats: OrbitStatistics):
@@ -112,11 +109,11 @@ def _located_extremes(model, integrator, stats: OrbitStatistics):
     def locate(t0, y0, lo, hi, force_row):
         region = region_of(y0)
 
-        def value(t, y):
-            return jnp.where(force_row, model.kappa(t) * region_backlash(y[0], region), y[0])
+        def value(model_, t, y):
+            return jnp.where(force_row, model_.kappa(t) * region_backlash(y[0], region), y[0])
 
         t, y = _stationary_point(model, integrator, t0, y0, lo, hi, value)
-        return value(t, y)
+        return value(model, t, y)
 
     located = jax.vmap(locate)(best[:, 1], best[:, 2:4], best[:, 4], best[:, 5], is_force)
     return located[X_MAX], located[X_MIN], jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])

@@ -117,8 +117,9 @@ def _taylor_root(g, g1, g2, lo, hi):
 def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
     """Move (t, y) along the orbit, with real solver steps, to a root of a state function.
 
-    `residual(t, y, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each iteration
-    takes the Taylor root nearest to the current phase within [lo, hi] and steps there.
+    `residual(t, y, args, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each
+    iteration takes the Taylor root nearest to the current phase within [lo, hi] and steps
+    there.
     The phase carries no derivative unless `integrator.differentiate_roots`: first derivatives
     are exact either way (the fields of both regions agree on a switching surface, and X is
     stationary at an extremum); second derivatives need the root's implicit derivative.
@@ -126,10 +127,15 @@ def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
 
     def newton(carry, _):
         t, y = carry
-        g, g1, g2 = residual(t, y, phase_field(t, y, args))
-        t_new = t + _taylor_root(g, g1, g2, lo - t, hi - t)
-        if not integrator.differentiate_roots:
-            t_new = lax.stop_gradient(t_new)
+        if integrator.differentiate_roots:
+            g, g1, g2 = residual(t, y, args, phase_field(t, y, args))
+            t_new = t + _taylor_root(g, g1, g2, lo - t, hi - t)
+        else:
+            # The root carries no derivative, so neither does its residual: evaluated on
+            # stopped inputs, its (nested) derivatives are traced without the outer tangents.
+            t_c, y_c, args_c, lo_c, hi_c = lax.stop_gradient((t, y, args, lo, hi))
+            g, g1, g2 = residual(t_c, y_c, args_c, phase_field(t_c, y_c, args_c))
+            t_new = t_c + _taylor_root(g, g1, g2, lo_c - t_c, hi_c - t_c)
         return (t_new, _rk_step(integrator, t, t_new, y, args)), None
 
     (t, y), _ = lax.scan(newton, (t, y), None, length=n_steps)
@@ -141,8 +147,8 @@ def _land_on_surface(integrator, t_b, y_b, t_lo, args):
     model, region = args
     surface = jnp.where(region == SEPARATED, jnp.sign(y_b[0]), region)
 
-    def distance(t, y, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
-        return y[0] - surface, dy[0], dy[1] / model.w
+    def distance(t, y, args_, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
+        return y[0] - surface, dy[0], dy[1] / args_[0].w
 
     t_s, y_s = newton_along_orbit(
         integrator, args, t_b, y_b, t_lo, t_b, distance, _LANDING_NEWTON_STEPS

@@ -80,13 +80,19 @@ class GrazingSafeController(AbstractAdaptiveStepSizeController):
 
     def _cap(self, t0, t1, y, args):
         # Like the PID factor, the cap carries no derivative: step sizes are not part of the
-        # solution being differentiated.
-        cap = lax.stop_gradient(jnp.minimum(safe_step(t0, y, args), self.dtmax))
+        # solution being differentiated. Computed from stopped inputs, it is traced once,
+        # without the tangents of the state.
+        cap = jnp.minimum(safe_step(*lax.stop_gradient((t0, y, args))), self.dtmax)
         h = jnp.minimum(t1 - t0, cap)
         return t0 + jnp.maximum(h, 1e-10 * (1.0 + jnp.abs(t0)))
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
-        first_t1, state = self.pid.init(terms, t0, t1, y0, dt0, args, func, error_order)
+        # diffrax drops the derivative of the first step's length (and of the error
+        # history); from stopped inputs the heuristic is traced without derivatives, and the
+        # step keeps the derivative of its start (a root-finding segment's start moves).
+        t0_, y0_, args_ = lax.stop_gradient((t0, y0, args))
+        first_t1, state = self.pid.init(terms, t0_, t1, y0_, dt0, args_, func, error_order)
+        first_t1 = first_t1 + (t0 - t0_)  # + exactly 0, with t0's derivative
         return self._cap(t0, first_t1, y0, args), state
 
     def adapt_step_size(
