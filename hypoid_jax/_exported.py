@@ -56,8 +56,10 @@ class exported:
         leaves, treedef = jax.tree.flatten(dynamic)
         static_leaves, static_def = jax.tree.flatten(static)
         # str(treedef) carries the static fields; avoid equinox's (slow) pretty repr.
+        # The backend too: a module is lowered for one platform (and the solver's code
+        # depends on it), while a cache directory may be shared by CPU and GPU machines.
         signature = repr(
-            (str(treedef), str(static_def), [repr(x) for x in static_leaves])
+            (jax.default_backend(), str(treedef), str(static_def), [repr(x) for x in static_leaves])
             + tuple((x.shape, str(x.dtype)) for x in leaves)
         )
         key = hashlib.sha256((_source_fingerprint() + signature).encode()).hexdigest()[:32]

@@ -26,7 +26,7 @@ from ._model import BACK, DRIVE, SEPARATED, exit_condition, phase_field, region_
 from ._orbit_statistics import OrbitStatistics, StatisticsSolver, step_integrals
 from ._params import Model
 from ._results import RESULTS
-from ._solver import UnrolledDopri8
+from ._solver import Dopri8Stages
 from ._stepping import GrazingSafeController
 
 _TERM = diffrax.ODETerm(phase_field)
@@ -43,8 +43,8 @@ class Integrator(eqx.Module):
         dtmax: largest step in mesh phase (rad); the grazing-safe cap applies below it.
         differentiate_roots: differentiate switch and extremum phases (static; needed only
             for second derivatives).
-        solver: the diffrax solver (explicit Runge–Kutta; Dopri8 with unrolled stages by
-            default).
+        solver: the diffrax solver (explicit Runge–Kutta; by default Dopri8 in lean code,
+            `Dopri8Stages`).
     """
 
     rtol: float = 1e-10
@@ -53,7 +53,7 @@ class Integrator(eqx.Module):
     max_segments: int = eqx.field(static=True, default=32)
     dtmax: float = 0.25
     differentiate_roots: bool = eqx.field(static=True, default=False)
-    solver: diffrax.AbstractSolver = UnrolledDopri8()
+    solver: diffrax.AbstractSolver = Dopri8Stages()
 
 
 class Flow(eqx.Module):
@@ -81,11 +81,10 @@ class Flow(eqx.Module):
 
 
 def _step_solver(integrator):
-    """The solver of the few single steps (landing on a switch, locating extremes): diffrax's
-    rolled Dopri8 rather than the unrolled copy, the same method, and each call site compiles
-    to a fraction of the code."""
+    """The solver of the few single steps (landing on a switch, locating extremes): its
+    stages stay one compact loop on every backend, so each call site compiles to little."""
     solver = integrator.solver
-    return diffrax.Dopri8(scan_kind="lax") if isinstance(solver, UnrolledDopri8) else solver
+    return Dopri8Stages(unroll=1) if isinstance(solver, Dopri8Stages) else solver
 
 
 def _rk_step(integrator, t0, t1, y0, args, dense=False):
