@@ -100,10 +100,10 @@ class Continuation(eqx.Module):
         chord_newton: after a full Newton update of moderate size, take the next updates
             with the same Jacobian and the primal flow alone (static; off by default). It
             costs a primal copy of the integrator to compile: measured on the reference
-            curve, 14 % less warm time for 1.9 s more compiling in a fresh process (16 %).
+            curve, 11–15 % less warm time for ~1 s more compiling (trace and XLA).
         lazy_measures: gather the orbit statistics only at Newton iterates that may be the
             converged one (static). It costs a copy of the integrator without statistics to
-            compile.
+            compile: measured, 10–15 % less warm time for ~1.5 s more compiling.
         Under `jax.vmap` every kind of evaluation in use would run for every member at every
         iteration, so batches turn both shortcuts off.
     """
