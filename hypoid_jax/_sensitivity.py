@@ -75,25 +75,35 @@ def _rpm(z, unravel):
     return unravel(z[3:]).pinion_rpm(z[2])
 
 
-def _peak_condition(z, t_ref, unravel, n_periods: int, cont: Continuation):
-    """h = ∇_u A · t, the amplitude's derivative along the branch (zero at the peak)."""
-    g_u, a_u = jax.jacfwd(lambda u: _parts(jnp.concatenate([u, z[3:]]), unravel, n_periods, cont))(
-        z[:3]
-    )
-    return a_u @ tangent(g_u, t_ref)
+def _peak_condition(z, unravel, n_periods: int, cont: Continuation):
+    """(h, G, A) at z, h = ∇_u A · t the amplitude's derivative along the branch (zero at the
+    peak), and A again as aux. The tangent t is oriented by the branch direction at z
+    itself, which carries no derivative (it only picks t's sign)."""
+
+    def parts(u):
+        parts_ = _parts(jnp.concatenate([u, z[3:]]), unravel, n_periods, cont)
+        return parts_, parts_
+
+    (g_u, a_u), (g, a) = jax.jacfwd(parts, has_aux=True)(z[:3])
+    t_ref = jax.lax.stop_gradient(tangent(g_u, jnp.array([0.0, 0.0, 1.0])))
+    return (a_u @ tangent(g_u, t_ref), g, a), a
 
 
 def peak_sensitivity(
     gear: GearParameters, u_peak, n_periods: int = 1, cont: Continuation = Continuation()
 ) -> PeakSensitivity:
-    """Gradients of a refined resonance peak (a PEAK special point's u) w.r.t. the gear."""
+    """Gradients of a refined resonance peak (a PEAK special point's u) w.r.t. the gear.
+
+    One forward pass over z = [u, p] of the peak condition, which nests the shooting
+    Jacobian ∂G/∂u, gives the first derivatives of G and A along with h's: the integrator is
+    traced once, at second order."""
     cont = _second_order(cont)
     p, unravel = ravel_pytree(gear)
     z = jnp.concatenate([jnp.asarray(u_peak, dtype=float), p])
-    (g_z, a_z) = jax.jacfwd(lambda z_: _parts(z_, unravel, n_periods, cont))(z)
+    (h_z, g_z, a_z), amplitude = jax.jacfwd(
+        lambda z_: _peak_condition(z_, unravel, n_periods, cont), has_aux=True
+    )(z)
     g_u = g_z[:, :3]
-    t_ref = jax.lax.stop_gradient(tangent(g_u, jnp.array([0.0, 0.0, 1.0])))
-    h_z = jax.jacfwd(lambda z_: _peak_condition(z_, t_ref, unravel, n_periods, cont))(z)
     f_u = jnp.concatenate([g_u, h_z[None, :3]], axis=0)
     f_p = jnp.concatenate([g_z[:, 3:], h_z[None, 3:]], axis=0)
     du_dp = -jnp.linalg.solve(f_u, f_p)
