@@ -7,8 +7,8 @@ stages, each a weighted sum of the earlier fields and one field evaluation), or 
 written out straight (`unroll`).
 
 On a CPU the loop is best: with XLA's small-loop option (`_xla_options`) a loop runs as one
-compiled function, and one traced stage instead of thirteen compiles the reference curve in
-about 2 s less (trace and XLA; `benchmarks/bench_frc.py`) at the same run time. On other
+compiled function, and one traced stage instead of thirteen compiles the continuation loop of
+the reference curve in about 2 s less (trace and XLA, measured) at the same run time. On other
 backends every loop iteration is a kernel launch, so there the stages are written out by
 default (not measured: no GPU was at hand).
 

@@ -88,8 +88,9 @@ class GrazingSafeController(AbstractAdaptiveStepSizeController):
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         # diffrax drops the derivative of the first step's length (and of the error
-        # history); from stopped inputs the heuristic is traced without derivatives, and the
-        # step keeps the derivative of its start (a root-finding segment's start moves).
+        # history); from stopped inputs the heuristic is traced without derivatives. The
+        # step keeps its start's derivative: with `differentiate_roots` a segment starts at
+        # a switch phase that has one.
         t0_, y0_, args_ = lax.stop_gradient((t0, y0, args))
         first_t1, state = self.pid.init(terms, t0_, t1, y0_, dt0, args_, func, error_order)
         first_t1 = first_t1 + (t0 - t0_)  # + exactly 0, with t0's derivative
