@@ -126,15 +126,14 @@ def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
 
     def newton(carry, _):
         t, y = carry
-        if integrator.differentiate_roots:
-            g, g1, g2 = residual(t, y, args, phase_field(t, y, args))
-            t_new = t + _taylor_root(g, g1, g2, lo - t, hi - t)
-        else:
+        root_inputs = (t, y, args, lo, hi)
+        if not integrator.differentiate_roots:
             # The root carries no derivative, so neither does its residual: evaluated on
             # stopped inputs, its (nested) derivatives are traced without the outer tangents.
-            t_c, y_c, args_c, lo_c, hi_c = lax.stop_gradient((t, y, args, lo, hi))
-            g, g1, g2 = residual(t_c, y_c, args_c, phase_field(t_c, y_c, args_c))
-            t_new = t_c + _taylor_root(g, g1, g2, lo_c - t_c, hi_c - t_c)
+            root_inputs = lax.stop_gradient(root_inputs)
+        t_r, y_r, args_r, lo_r, hi_r = root_inputs
+        g, g1, g2 = residual(t_r, y_r, args_r, phase_field(t_r, y_r, args_r))
+        t_new = t_r + _taylor_root(g, g1, g2, lo_r - t_r, hi_r - t_r)
         return (t_new, _rk_step(integrator, t, t_new, y, args)), None
 
     (t, y), _ = lax.scan(newton, (t, y), None, length=n_steps)
