@@ -5,7 +5,7 @@ tolerances, this measures in one run:
 
 - JAX: compile time (trace + lower + XLA compile, separately from running) and the warm run
   time of the compiled function (median of --reps calls, each ended by block_until_ready);
-- the same work done by the independent SciPy/DOP853 code in hypoid_jax.scipy_reference
+- the same work done by the independent SciPy/DOP853 code in hypoid_jax.reference
   (median of --ref-reps calls);
 - the ratio SciPy warm / JAX warm (> 1: JAX faster once compiled), and how many SciPy calls
   the JAX compile time would pay for.
@@ -38,7 +38,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import hypoid_jax as hj  # noqa: E402
-from hypoid_jax import scipy_reference as ref  # noqa: E402
+from hypoid_jax import reference as ref  # noqa: E402
 
 # (ODE rtol, ODE atol, Newton tolerance): Newton sits 100× above the ODE rtol.
 TOLERANCES = [(1e-12, 1e-12, 1e-10), (1e-10, 1e-12, 1e-8)]

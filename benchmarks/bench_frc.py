@@ -11,7 +11,7 @@ grazing, peaks) detected and refined. Measured in one run:
   ends of the range at once, the chunked loop in two threads, joined where the runs meet;
   its first call (compiling the chunk function) and warm time, and its special points
   against the one-run curve's;
-- the SciPy baseline doing the same job: hypoid_jax.scipy_reference.continuation (DOP853
+- the SciPy baseline doing the same job: hypoid_jax.reference.continuation (DOP853
   with variational and ω̄-sensitivity equations, plain Newton, pseudo-arclength) over the
   same range with the same step limits and comparable tolerances (ODE rtol 1e-10, Newton
   1e-9), then refine_special_points on its branch: every fold and stability change between
@@ -59,17 +59,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import hypoid_jax as hj  # noqa: E402
-from hypoid_jax._continuation import Continuation, continue_orbit  # noqa: E402
 
-try:
-    from hypoid_jax._continuation import special_points  # noqa: E402
-except ImportError:  # older engine layout
-    from hypoid_jax._bifurcation import special_points  # noqa: E402
-from hypoid_jax._bifurcation import (  # noqa: E402
-    BRANCH_POINT,
-    FOLD,
-    NEIMARK_SACKER,
-    PERIOD_DOUBLING,
+# Public names only, so that this script A/B-compares any two versions of the package.
+Continuation, continue_orbit, special_points = hj.Continuation, hj.continue_orbit, hj.special_points
+FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT = (
+    hj.KIND_NAMES.index(k) for k in ("fold", "period_doubling", "neimark_sacker", "branch_point")
 )
 
 # the JAX kinds that are stability changes off folds (SciPy's "stability_change")
@@ -149,8 +143,20 @@ def measure_both_ends(reps: int, s0) -> dict:
     default: the chunked loop (CHUNK evaluations per call) in two threads, the upper run
     started from the linear steady state at the top of the range. The first call includes
     compiling the chunk function; warm calls are timed like measure_jax's."""
-    from hypoid_jax._both_ends import continue_from_both_ends
-    from hypoid_jax._frc import _advance, _init, _linear_start, _normalised
+    try:
+        from hypoid_jax.continuation._both_ends import continue_from_both_ends
+        from hypoid_jax.continuation._compiled import (
+            compiled_advance,
+            compiled_init,
+            linear_start,
+            normalised,
+        )
+    except ImportError:  # the flat layout before the wings (A/B runs against older commits)
+        from hypoid_jax._both_ends import continue_from_both_ends
+        from hypoid_jax._frc import _advance as compiled_advance
+        from hypoid_jax._frc import _init as compiled_init
+        from hypoid_jax._frc import _linear_start as linear_start
+        from hypoid_jax._frc import _normalised as normalised
 
     model = hj.reference_gear().to_model(W_RANGE[0])
     top = model.with_w(W_RANGE[1])
@@ -158,9 +164,9 @@ def measure_both_ends(reps: int, s0) -> dict:
     steps = CHUNK
 
     def run():
-        low = _normalised(_init(model, jnp.asarray(s0), 1, cont, jnp.asarray(1.0)))
-        high = _linear_start(top, cont, steps, direction=-1.0)
-        return continue_from_both_ends(_advance, low, high, cont, steps)
+        low = normalised(compiled_init(model, jnp.asarray(s0), 1, cont, jnp.asarray(1.0)))
+        high = linear_start(top, cont, steps, direction=-1.0)
+        return continue_from_both_ends(compiled_advance, low, high, cont, steps)
 
     t0 = time.perf_counter()
     branch, met = run()
@@ -189,7 +195,10 @@ def measure_both_ends(reps: int, s0) -> dict:
 def measure_scipy(s0, w_tol: float) -> dict:
     """The SciPy baseline doing the same job: the continuation, then every fold and stability
     change between its points refined to |Δω̄| ≤ w_tol (timed separately and together)."""
-    from hypoid_jax import scipy_reference as ref
+    try:
+        from hypoid_jax import reference as ref
+    except ImportError:  # before the wings
+        from hypoid_jax import scipy_reference as ref
 
     m = hj.reference_gear().to_model(W_RANGE[0])
     p = ref.params(

@@ -13,7 +13,7 @@ linear regime). Measured in one run, each on the same machine:
   the smallest size; the 2-worker/1-core ratio is the core scaling;
 - one by one with the single-curve API (frequency_response, warm, in this process; its
   start is a transient + Newton) on --one-by-one sets of the grid, extrapolated;
-- the SciPy continuation (hypoid_jax.scipy_reference.continuation: plain DOP853 with
+- the SciPy continuation (hypoid_jax.reference.continuation: plain DOP853 with
   variational equations, no special-point refinement) on --scipy sets, extrapolated.
 
 "CPU s/set" is the CPU time of the processes that computed (the workers' own for the study
@@ -93,7 +93,7 @@ def run(study, workers, chunk, root, cache_dir=None):
 
 def scipy_curve(gear, s0, w_min, w_max):
     """The SciPy continuation from the orbit s0 at w_min (its start is not timed here)."""
-    from hypoid_jax import scipy_reference as ref
+    from hypoid_jax import reference as ref
 
     m = gear.to_model(w_min)
     p = ref.params(

@@ -1,91 +1,100 @@
 """hypoid_jax: nonlinear vibration of hypoid gear pairs in JAX.
 
 Periodic responses by shooting (Newton on y(T; s) − s, monodromy by forward-mode autodiff
-through an event-segmented diffrax integration), Floquet stability, and the physical /
-non-dimensional parameter mapping of the single-degree-of-freedom DTE model.
+through an event-segmented diffrax integration), Floquet stability, pseudo-arclength
+continuation, bifurcation diagrams, parameter studies and design sensitivities.
+
+The package is built in wings, each importing only those before it:
+model ← engine ← continuation ← response ← {diagram, study, design} ← cli, with
+`reference` (an independent SciPy implementation) beside them. The public names are
+re-exported here.
 """
 
-import jax as _jax
-
-from . import _xla_options
-
-_xla_options.apply()  # before JAX starts its backend: XLA reads the options only then
-_jax.config.update("jax_enable_x64", True)
-
-from ._analysis import (  # noqa: E402
+# ruff: noqa: I001  (the engine comes first: importing it sets the XLA CPU options and
+# float64 before JAX starts)
+from .engine import (
     DOUBLE_SIDED,
     NO_IMPACT,
     REGIME_NAMES,
+    RESULTS,
     SINGLE_SIDED,
+    Flow,
+    Integrator,
     Measures,
+    Orbit,
+    Shooting,
+    Transient,
     contact_regime,
+    find_orbit,
+    floquet_multipliers,
     measure_orbit,
+    monodromy,
+    orbit_at,
+    period_map,
     physical_measures,
+    sample_phases,
+    sampled_period,
+    segmented_flow,
+    settle,
+    shoot,
+    simulate,
+    static_equilibrium,
 )
-from ._attractors import Attractor, IsolaSearch  # noqa: E402
-from ._bifurcation import GRAZING_SURFACE, KIND_NAMES, SpecialPoints  # noqa: E402
-from ._branch_switching import NamedBranch  # noqa: E402
-from ._chaos import ChaosScan, ChaosWindow, LyapunovScan, SweepSettings  # noqa: E402
-from ._continuation import (  # noqa: E402
+from .model import (
+    ConfigError,
+    Problem,
+    GearParameters,
+    Model,
+    acceleration,
+    backlash,
+    gear_parameters,
+    load_config,
+    mesh_force,
+    min_stiffness_ratio,
+    named_gradient,
+    named_values,
+    parameter_names,
+    reference_gear,
+    with_named,
+)
+from .continuation import (
+    GRAZING_SURFACE,
+    KIND_NAMES,
     Branch,
     Continuation,
+    FrequencyResponseError,
+    NamedBranch,
+    SpecialPoints,
     advance,
     continue_orbit,
     init,
+    make_continuation,
     special_points,
 )
-from ._design import (  # noqa: E402
+from .response import FrequencyResponse, Hysteresis, frequency_response, hysteresis
+from .response import Jump as HysteresisJump
+from .diagram import (
+    Attractor,
+    ChaosScan,
+    ChaosWindow,
+    Diagram,
+    IsolaSearch,
+    LyapunovScan,
+    SweepSettings,
+    bifurcation_diagram,
+)
+from .study import Study, StudyError, StudyResult, load_study, run_study
+from .design import (
     DesignSensitivity,
     FoldGradient,
+    PeakDesign,
     SensitivityError,
     design_sensitivities,
     design_sensitivity,
     fold_gradients,
+    minimize_peak,
     select_peak,
 )
-from ._diagram import Diagram, bifurcation_diagram  # noqa: E402
-from ._flow import (  # noqa: E402
-    Flow,
-    Integrator,
-    period_map,
-    sample_phases,
-    sampled_period,
-    segmented_flow,
-)
-from ._frc import FrequencyResponseError, frequency_response, make_continuation  # noqa: E402
-from ._hysteresis import Hysteresis, hysteresis  # noqa: E402
-from ._hysteresis import Jump as HysteresisJump  # noqa: E402
-from ._minimize_peak import PeakDesign, minimize_peak  # noqa: E402
-from ._model import acceleration, backlash, mesh_force  # noqa: E402
-from ._named_parameters import (  # noqa: E402
-    named_gradient,
-    named_values,
-    parameter_names,
-    with_named,
-)
-from ._params import (  # noqa: E402
-    GearParameters,
-    Model,
-    gear_parameters,
-    min_stiffness_ratio,
-    reference_gear,
-)
-from ._response import FrequencyResponse  # noqa: E402
-from ._results import RESULTS  # noqa: E402
-from ._shooting import (  # noqa: E402
-    Orbit,
-    Shooting,
-    find_orbit,
-    floquet_multipliers,
-    monodromy,
-    orbit_at,
-    shoot,
-)
-from ._study import Study  # noqa: E402
-from ._study_params import StudyError  # noqa: E402
-from ._study_result import StudyResult, load_study  # noqa: E402
-from ._study_run import run_study  # noqa: E402
-from ._transient import Transient, settle, simulate, static_equilibrium  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -94,7 +103,7 @@ def __getattr__(name):
     # plot_frc is imported on first use, so that importing hypoid_jax (and the CLI) does not
     # import matplotlib.
     if name == "plot_frc":
-        from .plotting import plot_frc
+        from .response import plot_frc
 
         return plot_frc
     raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")

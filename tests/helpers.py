@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import hypoid_jax as hj
-from hypoid_jax import scipy_reference as ref
+from hypoid_jax import reference as ref
 
 # Tolerances as arrays: under eqx.filter_jit they are traced, so changing them never retraces.
 TIGHT = hj.Integrator(rtol=jnp.asarray(1e-12), atol=jnp.asarray(1e-13))
@@ -76,7 +76,7 @@ def central_difference(f, x, h, *, richardson=True):
 
 # -- the SciPy bridge -----------------------------------------------------------------------
 def to_ref(model: hj.Model) -> ref.Params:
-    """The same parameters as plain floats for scipy_reference."""
+    """The same parameters as plain floats for hypoid_jax.reference."""
     return ref.params_of(model)
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import hypoid_jax as hj
-from hypoid_jax import _both_ends
-from hypoid_jax._both_ends import joined_where_met
-from hypoid_jax._flow import period_map
-from hypoid_jax._joining import reversed_branch, truncate
+from hypoid_jax.continuation import _both_ends
+from hypoid_jax.continuation._both_ends import joined_where_met
+from hypoid_jax.continuation._joining import reversed_branch, truncate
+from hypoid_jax.engine._flow import period_map
 
 W_MIN, W_MAX = 0.9, 1.3
 SETTINGS = {"capacity": 64}

@@ -8,12 +8,7 @@ import numpy as np
 import pytest
 
 import hypoid_jax as hj
-from hypoid_jax._config import (
-    REFERENCE,
-    ConfigError,
-    load_problem,
-    problem_from_dict,
-)
+from hypoid_jax.model._config import REFERENCE, ConfigError, load_problem, problem_from_dict
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -24,14 +24,15 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import hypoid_jax as hj
-from hypoid_jax._bifurcation import FOLD, GRAZING_LOSS, PEAK, PERIOD_DOUBLING
-from hypoid_jax._continuation import Continuation, continue_orbit
-from hypoid_jax._sweep import find_jumps, sweep
+from hypoid_jax.continuation._bifurcation import FOLD, GRAZING_LOSS, PEAK, PERIOD_DOUBLING
+from hypoid_jax.continuation._loop import continue_orbit
+from hypoid_jax.continuation._settings import Continuation
+from hypoid_jax.response._sweep import find_jumps, sweep
 
 try:  # special points are computed inside the continuation loop in the current engine
-    from hypoid_jax._continuation import special_points
+    from hypoid_jax.continuation._branch import special_points
 except ImportError:  # pragma: no cover - older engine layout
-    from hypoid_jax._bifurcation import special_points
+    from hypoid_jax.continuation._bifurcation import special_points
 
 
 def _a(x):

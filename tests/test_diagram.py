@@ -33,13 +33,13 @@ from scipy.optimize import brentq
 
 import hypoid_jax as hj
 from hypoid_jax import cli
-from hypoid_jax._analysis import NO_IMPACT, SINGLE_SIDED
-from hypoid_jax._bifurcation import GRAZING_LOSS
-from hypoid_jax._branch_switching import run_branch
-from hypoid_jax._flow import period_map
-from hypoid_jax._joining import extend, truncate
-from hypoid_jax._lyapunov import lyapunov_exponents
-from hypoid_jax._transient import settle
+from hypoid_jax.continuation._bifurcation import GRAZING_LOSS
+from hypoid_jax.continuation._branch_switching import run_branch
+from hypoid_jax.continuation._joining import extend, truncate
+from hypoid_jax.engine._flow import period_map
+from hypoid_jax.engine._lyapunov import lyapunov_exponents
+from hypoid_jax.engine._measures import NO_IMPACT, SINGLE_SIDED
+from hypoid_jax.engine._transient import settle
 
 CONT = {"capacity": 256}
 HILL_ZETA, HILL_KAPPA = 0.02, 0.3

@@ -47,8 +47,8 @@ def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
     from jax._src.dispatch import BACKEND_COMPILE_EVENT
 
     import hypoid_jax as hj
-    from hypoid_jax import _frc
-    from hypoid_jax._linear import linear_state
+    from hypoid_jax.continuation import _compiled
+    from hypoid_jax.model._linear import linear_state
 
     # The export path is on only with the persistent cache (which in-process CLI tests with
     # --no-cache may have switched off): switch it on here, and back afterwards.
@@ -66,14 +66,14 @@ def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
 
     try:
         model = hj.reference_gear().to_model(1.0)
-        cont = _frc.make_continuation({"capacity": 32}, 1.0, 1.02)
-        state = _frc._normalised(_frc._init(model, linear_state(model), 1, cont))
+        cont = hj.make_continuation({"capacity": 32}, 1.0, 1.02)
+        state = _compiled.normalised(_compiled.compiled_init(model, linear_state(model), 1, cont))
         steps = jnp.asarray(np.int64(4))
-        state = _frc._advance(state, cont, steps)
+        state = _compiled.compiled_advance(state, cont, steps)
         assert list(tmp_path.rglob("*.jaxexport")), "the export path was not taken"
         monitoring.register_event_duration_secs_listener(listen)
         try:
-            _frc._advance(state, cont, steps)
+            _compiled.compiled_advance(state, cont, steps)
         finally:
             monitoring.unregister_event_duration_listener(listen)
     finally:

@@ -22,10 +22,11 @@ import pandas as pd
 import pytest
 
 import hypoid_jax as hj
-from hypoid_jax import _frc, cli
-from hypoid_jax._bifurcation import FOLD, GRAZING_LOSS, PERIOD_DOUBLING
-from hypoid_jax._hysteresis import hysteresis_from_arrays
-from hypoid_jax._response import COLUMNS, SPECIAL_KEYS
+from hypoid_jax import cli
+from hypoid_jax.continuation import _compiled
+from hypoid_jax.continuation._bifurcation import FOLD, GRAZING_LOSS, PERIOD_DOUBLING
+from hypoid_jax.response._hysteresis import hysteresis_from_arrays
+from hypoid_jax.response._result import COLUMNS, SPECIAL_KEYS
 
 # The reference set (DESIGN.md §1), written out independently of the package.
 M_EQ, K0, B, Z_P, FM_BAR = 0.05, 2.5e8, 20e-6, 11, 0.3
@@ -134,8 +135,12 @@ def test_model_input_gives_the_same_curve_without_units(response, frame, capsys)
 
 
 def _compiled_count():
-    # _advance is export-cached: without a persistent cache it runs its plain filter_jit.
-    jitted = (_frc._find_orbit, _frc._init, _frc._advance.jitted)
+    # compiled_advance is export-cached: without a persistent cache it runs its plain filter_jit.
+    jitted = (
+        _compiled.compiled_find_orbit,
+        _compiled.compiled_init,
+        _compiled.compiled_advance.jitted,
+    )
     return [f._cached._cache_size() for f in jitted]
 
 
@@ -148,13 +153,13 @@ def test_values_do_not_recompile(response):
 
 
 def test_start_failure_is_a_clear_error(monkeypatch):
-    real = _frc._find_orbit
+    real = _compiled.compiled_find_orbit
 
     def failing(*args):
         orbit = real(*args)
         return eqx.tree_at(lambda o: o.result, orbit, hj.RESULTS.newton_failed)
 
-    monkeypatch.setattr(_frc, "_find_orbit", failing)
+    monkeypatch.setattr(_compiled, "compiled_find_orbit", failing)
     with pytest.raises(hj.FrequencyResponseError, match="no periodic orbit found at the range"):
         run()
 
@@ -268,7 +273,7 @@ def test_cli_bad_range_exits_2(tmp_path):
 
 def test_checkpoint_resume_gives_the_uninterrupted_branch(response, tmp_path, monkeypatch):
     path = tmp_path / "run.ckpt"
-    real_advance, calls = _frc._advance, []
+    real_advance, calls = _compiled.compiled_advance, []
 
     def interrupted(*args):
         if len(calls) == 2:
@@ -276,7 +281,7 @@ def test_checkpoint_resume_gives_the_uninterrupted_branch(response, tmp_path, mo
         calls.append(1)
         return real_advance(*args)
 
-    monkeypatch.setattr(_frc, "_advance", interrupted)
+    monkeypatch.setattr(_compiled, "compiled_advance", interrupted)
     with pytest.raises(KeyboardInterrupt):
         run(checkpoint=path)
     assert path.exists()
@@ -286,10 +291,10 @@ def test_checkpoint_resume_gives_the_uninterrupted_branch(response, tmp_path, mo
     def no_start(*args):
         raise AssertionError("a resumed run must not search for the start orbit again")
 
-    monkeypatch.setattr(_frc, "_advance", real_advance)
+    monkeypatch.setattr(_compiled, "compiled_advance", real_advance)
     # (A run with a checkpoint is continued from the range start alone.)
     uninterrupted = run(both_ends=False)
-    monkeypatch.setattr(_frc, "_find_orbit", no_start)
+    monkeypatch.setattr(_compiled, "compiled_find_orbit", no_start)
     resumed = run(checkpoint=path)
     assert leaves_equal(resumed.branch, uninterrupted.branch)
     assert leaves_equal(resumed.special, uninterrupted.special)

@@ -26,15 +26,16 @@ from helpers import central_difference
 
 import hypoid_jax as hj
 from hypoid_jax import cli
-from hypoid_jax._bifurcation import FOLD
-from hypoid_jax._design import (
+from hypoid_jax.cli import _main
+from hypoid_jax.continuation._bifurcation import FOLD
+from hypoid_jax.design._design import (
     SensitivityError,
     design_sensitivities,
     design_sensitivity,
     fold_gradients,
     select_peak,
 )
-from hypoid_jax._named_parameters import (
+from hypoid_jax.model._named_parameters import (
     named_gradient,
     named_values,
     parameter_names,
@@ -368,7 +369,7 @@ def run_command(argv):
     """The command as cli.main runs it, without main's switching of JAX's persistent cache:
     with the session's cache on (tests/conftest.py), flipping it changes JAX's in-memory cache
     keys, and everything already compiled in this process would compile again."""
-    args = cli._parser().parse_args(argv)
+    args = _main._parser().parse_args(argv)
     out = io.StringIO()
     with redirect_stdout(out):
         code = args.run(args)

@@ -22,13 +22,15 @@ from helpers import (
 from scipy.linalg import expm
 
 import hypoid_jax as hj
-from hypoid_jax._bifurcation import FOLD
-from hypoid_jax._continuation import Continuation, continue_orbit
+from hypoid_jax.continuation._bifurcation import FOLD
+from hypoid_jax.continuation._loop import continue_orbit
+from hypoid_jax.continuation._settings import Continuation
+from hypoid_jax.reference._continuation import augmented
 
 try:  # special points are computed inside the continuation loop in the current engine
-    from hypoid_jax._continuation import special_points
+    from hypoid_jax.continuation._branch import special_points
 except ImportError:  # pragma: no cover - older engine layout
-    from hypoid_jax._bifurcation import special_points
+    from hypoid_jax.continuation._bifurcation import special_points
 
 
 def _switch_log(orbit):
@@ -229,7 +231,7 @@ def test_scipy_refined_fold_is_the_jax_fold():
     assert fold.converged and fold.iterations <= 10
     a, b = branch[fold.index - 1], branch[fold.index]
     assert a.tangent[2] > 0 > b.tangent[2]
-    _, jac, _ = ref._augmented(p, np.array([*fold.s, fold.w]), 1, {})
+    _, jac, _ = augmented(p, np.array([*fold.s, fold.w]), 1, {})
     null = np.linalg.svd(jac)[2][-1]
     assert abs(null[2]) <= 1e-6
     assert abs(fold.multipliers[0] - 1) <= 1e-6

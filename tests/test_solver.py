@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import hypoid_jax as hj
-from hypoid_jax._model import DRIVE, phase_field
-from hypoid_jax._solver import Dopri8Stages
+from hypoid_jax.engine._solver import Dopri8Stages
+from hypoid_jax.model._equations import DRIVE, phase_field
 
 TERM = diffrax.ODETerm(phase_field)
 

@@ -18,9 +18,9 @@ import pytest
 
 import hypoid_jax as hj
 from hypoid_jax import cli
-from hypoid_jax._linear import linear_state
-from hypoid_jax._study_store import done_chunks
-from hypoid_jax._study_worker import start_model
+from hypoid_jax.model._linear import linear_state
+from hypoid_jax.study._store import done_chunks
+from hypoid_jax.study._worker import start_model
 
 W = (1.1, 1.25)
 CONT = {"capacity": 96, "special_capacity": 16}

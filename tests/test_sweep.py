@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import hypoid_jax as hj
-from hypoid_jax._sweep import Sweep, detect_period, find_jumps, largest_jump, sweep
+from hypoid_jax.response._sweep import Sweep, detect_period, find_jumps, largest_jump, sweep
 
 INTEGRATOR = hj.Integrator(rtol=jnp.asarray(1e-10), atol=jnp.asarray(1e-12))
 SETTINGS = dict(n_record=16, samples_per_period=64, integrator=INTEGRATOR)

@@ -5,7 +5,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from hypoid_jax import _xla_options as xo
+from hypoid_jax.engine import _xla_options as xo
 
 OWN = " ".join(f"--{k}={v}" for k, v in xo.FLAGS.items())
 ENTRIES = ",".join(f"{k}={v}" for k, v in xo.EXTRA_OPTIONS.items())

@@ -1,0 +1,156 @@
+"""Helpers the subcommands share: argument types and options, the problem of ``--config``,
+the range and continuation settings of the curve-based commands, JSON output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+DEFAULT_OUT = "frc_out"
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def int_at_least(low: int):
+    """An argparse type: an integer >= low."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
+        return value
+
+    return parse
+
+
+def common_options() -> argparse.ArgumentParser:
+    """Options every command takes."""
+    common = Parser(add_help=False)
+    common.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="parameters: a [gear] (physical) or [model] (non-dimensional) table;"
+        " default: the built-in reference set",
+    )
+    common.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="do not use the persistent compilation cache (also: HYPOID_JAX_NO_CACHE=1)",
+    )
+    return common
+
+
+def add_frequency_range(p) -> None:
+    """The --w-min / --w-max arguments shared by the curve-based commands."""
+    p.add_argument(
+        "--w-min",
+        type=positive_float,
+        metavar="A",
+        help="low end of the ω̄ range (default: [continuation].w_min, else 0.2)",
+    )
+    p.add_argument(
+        "--w-max",
+        type=positive_float,
+        metavar="B",
+        help="high end of the ω̄ range (default: [continuation].w_max, else 2.0)",
+    )
+
+
+def problem_from_args(args):
+    """The Problem of ``--config`` (the reference set without one); ConfigError if bad."""
+    from ..model import load_problem
+
+    return load_problem(args.config)
+
+
+def jsonable(x):
+    """Plain JSON values: arrays to (nested) lists, non-finite floats to null."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [jsonable(v) for v in x]
+    if x is None or isinstance(x, bool | str):
+        return x
+    a = np.asarray(x)
+    if a.dtype == bool:
+        return a.tolist()
+    if np.iscomplexobj(a):
+        return jsonable(np.stack([a.real, a.imag], axis=-1))
+    if a.ndim:
+        return [jsonable(v) for v in a]
+    v = a.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def physical_fields(measures, gear, w) -> dict:
+    """Physical-unit fields of one orbit at ω̄ = w; all None when there is no gear set."""
+    import jax
+
+    from ..engine import physical_measures
+    from ..model import reference_gear
+
+    def fields(g):
+        return {
+            "rpm": g.pinion_rpm(w),
+            "mesh_frequency_hz": g.mesh_frequency_hz(w),
+            "mean_force_N": g.mean_force,
+            **physical_measures(measures, g),
+        }
+
+    if gear is None:  # the same keys, every value null (eval_shape computes nothing)
+        return dict.fromkeys(jax.eval_shape(fields, reference_gear()))
+    return fields(gear)
+
+
+def write_json(record: dict, stream=None) -> None:
+    """Write one JSON object (indented, with a trailing newline) to stdout or a stream."""
+    stream = sys.stdout if stream is None else stream
+    json.dump(jsonable(record), stream, indent=2, allow_nan=False)
+    stream.write("\n")
+    stream.flush()
+
+
+def range_and_continuation(problem, args):
+    """(Continuation, w_min, w_max) from the config's [continuation] table and the
+    --w-min/--w-max arguments (the arguments win); ConfigError naming the key if bad."""
+    from ..continuation import (
+        DEFAULT_RANGE,
+        ContinuationSettingError,
+        continuation_table,
+        make_continuation,
+    )
+    from ..model import ConfigError
+
+    settings, bounds = continuation_table(problem.extra.get("continuation", {}))
+    w_min = args.w_min if args.w_min is not None else bounds.get("w_min", DEFAULT_RANGE[0])
+    w_max = args.w_max if args.w_max is not None else bounds.get("w_max", DEFAULT_RANGE[1])
+    if not (w_min > 0 and w_min < w_max):
+        raise ConfigError(f"need 0 < w_min < w_max, got w_min={w_min:g}, w_max={w_max:g}")
+    try:
+        cont = make_continuation(settings, w_min, w_max)
+    except ContinuationSettingError as e:
+        where = "config [continuation]" + (f".{e.key}" if e.key else "")
+        raise ConfigError(f"{where}: {e.detail}") from None
+    return cont, w_min, w_max

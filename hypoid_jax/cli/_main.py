@@ -1,0 +1,60 @@
+"""Command line entry point: ``hypoid-jax <command> [options]``.
+
+Each command is a module of this wing with an ``add_<command>`` function (its arguments and
+its work), registered in :data:`_COMMANDS`. Shared helpers load the problem from
+``--config`` and write JSON to stdout. Exit codes: 0 success, 1 the computation did not
+succeed (the JSON is still written, with its result message), 2 bad arguments or config.
+
+JAX's persistent compilation cache is on by default (``$XDG_CACHE_HOME/hypoid_jax/jax``,
+else ``~/.cache/hypoid_jax/jax``); ``--no-cache`` or ``HYPOID_JAX_NO_CACHE=1`` turn it off.
+The cache refuses functions holding host callbacks, which equinox's runtime checks insert,
+so the CLI switches those checks to NaN mode (``EQX_ON_ERROR=nan``) unless the environment
+sets EQX_ON_ERROR already.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..engine import configure_cache, env_flag, errors_as_nan
+from ._common import Parser, common_options
+from ._diagram import add_diagram
+from ._frc import add_frc
+from ._orbit import add_orbit
+from ._sensitivity import add_sensitivity
+from ._study import add_study
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status (never raises for user errors)."""
+    errors_as_nan()
+    parser = _parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, or a bad argument already reported on stderr
+        return e.code if isinstance(e.code, int) else 0
+    configure_cache(enabled=not (args.no_cache or env_flag("HYPOID_JAX_NO_CACHE")))
+    from ..model import ConfigError
+
+    try:
+        return args.run(args)
+    except ConfigError as e:
+        print(f"hypoid-jax {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+# -- environment -------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = Parser(prog="hypoid-jax", description="Periodic vibration of a hypoid gear pair.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    common = common_options()
+    for add in _COMMANDS:
+        add(sub, common)
+    return parser
+
+
+
+_COMMANDS = (add_orbit, add_frc, add_sensitivity, add_study, add_diagram)

@@ -1,0 +1,89 @@
+"""The ``hypoid-jax orbit`` command: one periodic orbit (a transient from rest, then Newton
+shooting), printed as JSON with its measures in non-dimensional and physical units."""
+
+from __future__ import annotations
+
+import functools
+
+from ._common import int_at_least, physical_fields, positive_float, problem_from_args, write_json
+
+
+def add_orbit(sub, common) -> None:
+    p = sub.add_parser(
+        "orbit",
+        parents=[common],
+        help="one periodic orbit: transient from rest, then Newton shooting",
+        description="Find the periodic orbit at one frequency ratio and print it as JSON.",
+    )
+    p.add_argument(
+        "--w", type=positive_float, required=True, help="frequency ratio ω̄ = ω_m/ω_n (> 0)"
+    )
+    p.add_argument(
+        "--period", type=int_at_least(1), default=1, metavar="N", help="look for a period-N orbit"
+    )
+    p.add_argument(
+        "--transient-periods",
+        type=int_at_least(0),
+        default=200,
+        metavar="P",
+        help="forcing periods of the transient that seeds Newton (default 200)",
+    )
+    p.add_argument(
+        "--max-newton-steps",
+        type=int_at_least(1),
+        default=30,
+        metavar="K",
+        help="Newton iteration cap (default 30)",
+    )
+    p.set_defaults(run=_run_orbit)
+
+
+def _solve_orbit(model, n_periods, shooting, transient_periods):
+    """find_orbit and measure_orbit in one compiled function (one cache entry)."""
+    from ..engine import find_orbit, measure_orbit
+
+    orbit = find_orbit(model, None, n_periods, shooting, transient_periods)
+    measures = measure_orbit(model, orbit.s, n_periods, integrator=shooting.integrator)
+    return orbit, measures
+
+
+@functools.cache
+def _orbit_solver():
+    import equinox as eqx
+
+    return eqx.filter_jit(_solve_orbit)
+
+
+def _run_orbit(args) -> int:
+    from ..engine import REGIME_NAMES, RESULTS, Shooting
+
+    problem = problem_from_args(args)
+    model = problem.model(args.w)
+    shooting = Shooting(max_steps=args.max_newton_steps)
+    orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
+    ok = bool(orbit.result == RESULTS.successful)
+    record = {
+        "w": args.w,
+        "period": args.period,
+        "source": problem.source,
+        "result": RESULTS[orbit.result],
+        "newton_steps": orbit.newton_steps,
+        "defect": orbit.defect,
+        "s": orbit.s,
+        "multipliers": orbit.multipliers,
+        "stable": bool(orbit.stable),
+        "det_check": orbit.det_error,
+        "x_max": m.x_max,
+        "x_min": m.x_min,
+        "amplitude": m.amplitude,
+        "x_mean": m.mean,
+        "x_rms": m.rms,
+        "force_max": m.force_max,
+        "force_min": m.force_min,
+        "accel_max": m.accel_max,
+        "regime": REGIME_NAMES[int(m.regime)],
+        "harmonics": m.harmonics,
+        **physical_fields(m, problem.gear, args.w),
+    }
+    write_json(record)
+    return 0 if ok else 1

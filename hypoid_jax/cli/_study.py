@@ -1,0 +1,97 @@
+"""The ``hypoid-jax study`` command: a batch of frequency-response curves into a directory.
+
+Registered in :mod:`hypoid_jax.cli._main` (``_COMMANDS``). The configuration's ``[gear]`` or
+``[model]`` table is the base set, ``[study]`` names the varied parameters and their values
+(``half_backlash_um = [15, 20, 25]``; ``mode = "zip"`` pairs the lists instead of crossing
+them; ``csv = "sets.csv"`` reads explicit sets, one row each), and ``[continuation]`` gives
+the ω̄ range and step settings, as for ``frc``. Exit status: 0 every curve reached the end of
+its range; 1 some did not (their rows say why; the files are written); 2 bad arguments or
+config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def add_study(sub, common) -> None:
+    """The ``study`` sub-parser."""
+    from ..study import DEFAULT_CHUNK, DEFAULT_WORKERS
+
+    p = sub.add_parser(
+        "study",
+        parents=[common],
+        help="batch parameter study: one frequency-response curve per parameter set",
+        description=(
+            "Run a frequency-response curve for every parameter set of the config's [study]"
+            " table and write DIR/summary.csv (one row per set), DIR/special_points.csv,"
+            " DIR/branches.nc (xarray) and one file pair per finished chunk; a rerun into the"
+            " same DIR resumes."
+        ),
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--workers",
+        type=_at_least_one,
+        default=DEFAULT_WORKERS,
+        metavar="N",
+        help=f"local worker processes (default {DEFAULT_WORKERS}; 1: this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="run the chunks on an existing Dask cluster (tcp://host:port)",
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=_at_least_one,
+        default=DEFAULT_CHUNK,
+        metavar="K",
+        help=f"parameter sets per vmapped call (default {DEFAULT_CHUNK})",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(run=run_study_command)
+
+
+def run_study_command(args) -> int:
+    from ..model import ConfigError
+    from ..study import Study, StudyError, run_study
+
+    if args.config is None:
+        raise ConfigError("study needs --config FILE.toml with a [study] table")
+    study = Study.from_config(args.config)
+    try:
+        result = run_study(
+            study,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            chunk_size=args.chunk_size,
+            progress=not args.no_progress,
+            cache=not args.no_cache,
+        )
+    except StudyError as e:
+        raise ConfigError(str(e)) from None
+    except (OSError, ImportError) as e:
+        print(f"hypoid-jax study: error: {e}", file=sys.stderr)
+        return 2
+    summary = result.summary
+    failed = result.failed
+    print(f"Source: {args.config}; {len(summary)} sets ({study!r})")
+    cols = [*study.keys, "result", "peak_w", "peak_amplitude", "hysteresis_width", "fold_w"]
+    print(summary[cols].to_string(index=False))
+    if len(failed):
+        print(f"{len(failed)} set(s) did not reach the end of the range: see 'result'")
+    print(f"Wrote {result.directory}/summary.csv, special_points.csv, branches.nc")
+    return 0 if len(failed) == 0 else 1

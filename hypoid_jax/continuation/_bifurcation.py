@@ -1,0 +1,197 @@
+"""Special points: test functions, their brackets, the Illinois refinement update, storage.
+
+Test functions at a branch point (a sign change between consecutive points brackets a
+special point):
+    fold             t_λ, the λ-component of the unit tangent (the parameter turns)
+    period doubling  det(Φ + I) = (1 + μ1)(1 + μ2)   (a real multiplier through −1)
+    Neimark–Sacker   |μ1 μ2| − 1 while the pair is complex (cannot occur for ζ > 0 in
+                     this 2-D model, since μ1 μ2 = exp(−2ζT) < 1; kept for generality)
+    branch point     det(Φ − I) changing sign where t_λ does not (a multiplier through +1
+                     off a fold)
+    grazing          x_min − 1 (onset of contact loss) and x_min + 1 (back-flank impact)
+    peak             dA/dη = ∇_u A · t, a local maximum of the amplitude along the branch
+                     (only + → − changes count), the resonance peak as a true extremum
+    rejoin           (branches of period 2n only) Re(c · c̄_left), c the lowest subharmonic
+                     coefficient of X and c_left its value at the bracket's left point: it
+                     is |c_left|² > 0 there and changes sign where the branch passes through
+                     its period-n parent (c = 0) onto its own half-period-shifted copy (−c)
+
+The continuation loop refines each bracket along the arclength by modified regula falsi
+(`Illinois`, with the Anderson–Björck scaling of the retained end); every trial is a
+converged orbit on the branch. This module holds the pieces that loop uses; it knows
+nothing of the loop itself.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Complex, Float, Int
+
+from ..engine import Measures
+
+FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK, REJOIN = (
+    range(8)
+)
+N_KINDS = 8
+KIND_NAMES = (
+    "fold",
+    "period_doubling",
+    "neimark_sacker",
+    "branch_point",
+    "grazing",
+    "grazing",
+    "peak",
+    "rejoin",
+)
+GRAZING_SURFACE = {GRAZING_LOSS: "contact_loss", GRAZING_BACK: "back_flank"}
+
+
+def test_functions(
+    tangent, multipliers, measures: Measures, amplitude_gradient, reference_bin
+) -> Float[Array, "... 8"]:
+    """All test functions at one point (or a batch), in kind order.
+
+    `reference_bin` is the first_bin of the bracket's left point (for REJOIN)."""
+    mu1, mu2 = multipliers[..., 0], multipliers[..., 1]
+    complex_pair = jnp.abs(jnp.imag(mu1)) > 0
+    pd = jnp.real((1 + mu1) * (1 + mu2))
+    ns = jnp.where(complex_pair, jnp.abs(mu1 * mu2) - 1.0, jnp.nan)
+    bp = jnp.real((1 - mu1) * (1 - mu2))
+    peak = jnp.sum(amplitude_gradient * tangent, axis=-1)
+    grazing = [measures.x_min - 1.0, measures.x_min + 1.0]
+    subharmonic = jnp.real(measures.first_bin * jnp.conj(reference_bin))
+    return jnp.stack([tangent[..., 2], pd, ns, bp, *grazing, peak, subharmonic], axis=-1)
+
+
+def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
+    """Which test functions change sign between two consecutive points.
+
+    `period_doubled` (static): the branch has period 2n and may rejoin a period-n parent.
+    """
+    change = jnp.sign(psi_left) * jnp.sign(psi_right) < 0
+    # A multiplier through +1 at a fold is the fold itself, not a branch point.
+    change = change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
+    # Amplitude maxima only (dA/dη from + to −), not minima.
+    change = change.at[PEAK].set(change[PEAK] & (psi_left[PEAK] > 0))
+    return change.at[REJOIN].set(change[REJOIN] & (psi_left[REJOIN] > 0) & period_doubled)
+
+
+class Illinois(eqx.Module):
+    """Bracket [a, b] in arclength with test values fa, fb; b is the latest iterate.
+
+    Modified regula falsi: Illinois' bracketing, Anderson–Björck's scaling of the end kept
+    (measured on the reference curve: 757 → 726 evaluations against the fixed 1/2)."""
+
+    a: Float[Array, ""]
+    fa: Float[Array, ""]
+    b: Float[Array, ""]
+    fb: Float[Array, ""]
+    lam_a: Float[Array, ""]
+    lam_b: Float[Array, ""]
+    kept_a: Bool[Array, ""]
+    step: Float[Array, ""]
+    lam_step: Float[Array, ""]
+    iterations: Int[Array, ""]
+
+    @classmethod
+    def start(cls, fa, b, fb, lam_a, lam_b):
+        inf = jnp.asarray(jnp.inf)
+        z = jnp.zeros(())
+        return cls(z, fa, b, fb, lam_a, lam_b, jnp.asarray(False), inf, inf, jnp.zeros((), int))
+
+    def trial(self) -> Float[Array, ""]:
+        """Next arclength to try: the regula-falsi point (bisection if degenerate)."""
+        c = (self.a * self.fb - self.b * self.fa) / (self.fb - self.fa)
+        lo, hi = jnp.minimum(self.a, self.b), jnp.maximum(self.a, self.b)
+        inside = jnp.isfinite(c) & (c > lo) & (c < hi)
+        return jnp.where(inside, c, 0.5 * (self.a + self.b))
+
+    def update(self, c, fc, lam_c) -> "Illinois":
+        same_as_b = jnp.sign(fc) == jnp.sign(self.fb)
+        # Anderson–Björck scaling of the retained end (Illinois' fixed 1/2 where it fails).
+        m = 1.0 - fc / jnp.where(self.fb == 0, 1.0, self.fb)
+        scale = jnp.where(m > 0, m, 0.5)
+        return Illinois(
+            a=jnp.where(same_as_b, self.a, self.b),
+            fa=jnp.where(same_as_b, scale * self.fa, self.fb),
+            b=c,
+            fb=fc,
+            lam_a=jnp.where(same_as_b, self.lam_a, self.lam_b),
+            lam_b=lam_c,
+            kept_a=same_as_b,
+            step=c - self.b,
+            lam_step=lam_c - self.lam_b,
+            iterations=self.iterations + 1,
+        )
+
+    def precision(self) -> Float[Array, ""]:
+        """Error bound in λ: the last step (superlinear convergence) or the bracket width."""
+        return jnp.minimum(jnp.abs(self.lam_step), jnp.abs(self.lam_b - self.lam_a))
+
+    def settled(self, tol) -> Bool[Array, ""]:
+        # Illinois keeps one stale end, so the bracket need not close: judge by the last
+        # step of the iterate, which bounds its error at superlinear convergence.
+        closed = (jnp.abs(self.b - self.a) <= tol) & (jnp.abs(self.lam_b - self.lam_a) <= tol)
+        still = (jnp.abs(self.step) <= tol) & (jnp.abs(self.lam_step) <= tol)
+        return closed | still | (self.fb == 0)
+
+
+class SpecialPoints(eqx.Module):
+    """Refined special points of a branch, in fixed-capacity buffers (rows ≥ n are padding).
+
+    Attributes:
+        kind: FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK,
+            PEAK, REJOIN (−1 for padding).
+        index: the branch point after which it lies (bracket [index − 1, index]).
+        u: [X(0), X'(0), λ] of the refined orbit.
+        multipliers: its Floquet multipliers.
+        measures: its response measures (amplitude, x_min, ...).
+        precision: error bound of λ (last refinement step or bracket width).
+        test_value: the test function at the refined point.
+        converged: every corrector in the refinement converged and the iteration settled.
+        n: number of special points stored.
+    """
+
+    kind: Int[Array, " K"]
+    index: Int[Array, " K"]
+    u: Float[Array, "K 3"]
+    multipliers: Complex[Array, "K 2"]
+    measures: Measures
+    precision: Float[Array, " K"]
+    test_value: Float[Array, " K"]
+    converged: Bool[Array, " K"]
+    n: Int[Array, ""]
+
+    @classmethod
+    def empty(cls, capacity: int, padding: Measures) -> "SpecialPoints":
+        return cls(
+            kind=jnp.full(capacity, -1),
+            index=jnp.full(capacity, -1),
+            u=jnp.full((capacity, 3), jnp.nan),
+            multipliers=jnp.full((capacity, 2), jnp.nan, dtype=complex),
+            measures=jax.tree.map(lambda a: jnp.broadcast_to(a, (capacity,) + a.shape), padding),
+            precision=jnp.full(capacity, jnp.nan),
+            test_value=jnp.full(capacity, jnp.nan),
+            converged=jnp.zeros(capacity, bool),
+            n=jnp.zeros((), int),
+        )
+
+    def add(self, kind, index, u, mu, measures, precision, test_value, converged, where):
+        """Append one point when `where` holds (and capacity remains)."""
+        i = jnp.minimum(self.n, self.kind.shape[0] - 1)
+        room = where & (self.n < self.kind.shape[0])
+
+        def put(buffer, value):
+            return buffer.at[i].set(jnp.where(room, value, buffer[i]))
+
+        return SpecialPoints(
+            kind=put(self.kind, kind),
+            index=put(self.index, index),
+            u=put(self.u, u),
+            multipliers=put(self.multipliers, mu),
+            measures=jax.tree.map(put, self.measures, measures),
+            precision=put(self.precision, precision),
+            test_value=put(self.test_value, test_value),
+            converged=put(self.converged, converged),
+            n=self.n + room.astype(int),
+        )

@@ -1,0 +1,529 @@
+"""Design sensitivity of the resonance peak: its value, location and exact gradients.
+
+:func:`design_sensitivity` computes the frequency-response curve of a gear set (or takes one
+already computed), picks the resonance peak (the largest-amplitude refined PEAK special
+point, or the one nearest to a given ω̄), checks that it converged, and differentiates it
+implicitly (:mod:`hypoid_jax._sensitivity`): the peak DTE amplitude, its frequency, and the
+frequency of every converged fold (the jump points of slow sweeps), each with its gradient
+with respect to every physical parameter. Nothing is differentiated through the
+continuation or Newton; a gradient costs a few forward-mode passes through one period.
+
+:func:`design_sensitivities` does the same for several parameter sets: the curves one by
+one (one compilation), the peak gradients in one ``jax.vmap`` over the stacked parameter
+sets and peak points.
+
+Gradients are physical partial derivatives, every other physical field held fixed (F_m in
+N and e_n in m when the half backlash b changes). They are GearParameters pytrees in SI
+units (µm of peak amplitude per m of backlash, per N, per kg, ...) and flat dicts with the
+unit in each name (``half_backlash_um`` in µm per µm, see :mod:`hypoid_jax._named_parameters`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..continuation import FOLD, PEAK, Branch, Continuation
+from ..model import GearParameters, named_gradient, named_values
+from ..response import FrequencyResponse, frequency_response
+from ._sensitivity import FoldSensitivity, PeakSensitivity, fold_sensitivity, peak_sensitivity
+
+_peak_jit = eqx.filter_jit(peak_sensitivity)
+_fold_jit = eqx.filter_jit(fold_sensitivity)
+_peak_batch_jit = eqx.filter_jit(
+    lambda gears, u, n_periods, cont: jax.vmap(
+        lambda g, u_: peak_sensitivity(g, u_, n_periods, cont)
+    )(gears, u)
+)
+
+
+def _arrays(module):
+    """Every non-static Python number of a settings module as an array."""
+    changes = {}
+    for f in dataclasses.fields(module):
+        v = getattr(module, f.name)
+        if f.metadata.get("static", False) or isinstance(v, bool):
+            continue
+        if isinstance(v, float | int):
+            changes[f.name] = jnp.asarray(v, dtype=float if isinstance(v, float) else int)
+    return dataclasses.replace(module, **changes)
+
+
+def _traced(cont: Continuation) -> Continuation:
+    """The settings with every number (the integrator's tolerances included) as an array:
+    the compiled gradients are then shared by every run with the same static settings,
+    whatever the values (frequency_response leaves the integrator's numbers as floats)."""
+    return dataclasses.replace(_arrays(cont), integrator=_arrays(cont.integrator))
+
+
+def _peak(gear, u, n_periods, cont) -> PeakSensitivity:
+    return _peak_jit(gear, u, n_periods, _traced(cont))
+
+
+def _fold(gear, u, n_periods, cont) -> FoldSensitivity:
+    return _fold_jit(gear, u, n_periods, _traced(cont))
+
+
+def _peak_batch(gears, u, n_periods, cont) -> PeakSensitivity:
+    return _peak_batch_jit(gears, u, n_periods, _traced(cont))
+
+
+_MATCH = 1e-9  # two ω̄ values name the same special point (they are the same refined number)
+
+
+class SensitivityError(RuntimeError):
+    """No usable resonance peak: none found, not converged, or singular at the peak."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FoldGradient:
+    """A fold (jump point) of the curve, its frequency and that frequency's gradients.
+
+    Attributes:
+        w, rpm, mesh_frequency_hz: its frequency ratio ω̄, pinion speed and mesh frequency.
+        amplitude_um: DTE amplitude (half peak-to-peak) of the orbit at the fold, µm.
+        w_gradient, rpm_gradient: dω̄/dp and d(rpm)/dp, GearParameters pytrees (SI).
+        primary: "lower" or "upper" if this fold bounds the primary-resonance hysteresis
+            band (the ω̄ interval where up- and down-sweeps disagree), else None.
+        jump: "up", "down" or None: whether a slow up- or down-sweep jumps here.
+        precision: error bound of ω̄ from the refinement.
+    """
+
+    w: float
+    rpm: float
+    mesh_frequency_hz: float
+    amplitude_um: float
+    w_gradient: GearParameters
+    rpm_gradient: GearParameters
+    primary: str | None
+    jump: str | None
+    precision: float
+
+    @property
+    def named_w_gradient(self) -> dict[str, float]:
+        return named_gradient(self.w_gradient)
+
+    @property
+    def named_rpm_gradient(self) -> dict[str, float]:
+        return named_gradient(self.rpm_gradient)
+
+    def to_json(self) -> dict:
+        return {
+            "w": self.w,
+            "rpm": self.rpm,
+            "mesh_frequency_hz": self.mesh_frequency_hz,
+            "amplitude_um": self.amplitude_um,
+            "primary_hysteresis": self.primary,
+            "sweep_jump": self.jump,
+            "precision_w": self.precision,
+            "w_gradient": self.named_w_gradient,
+            "rpm_gradient": self.named_rpm_gradient,
+        }
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DesignSensitivity:
+    """The resonance peak of a frequency-response curve and its exact design gradients.
+
+    Attributes:
+        amplitude_um: peak DTE amplitude (half peak-to-peak), µm (also :attr:`value`).
+        w, rpm, mesh_frequency_hz: where it lies: ω̄, pinion rpm, mesh frequency (Hz).
+        gradient: d(amplitude_um)/dp, a GearParameters pytree in µm per SI unit (e.g.
+            ``gradient.half_backlash`` in µm per m); :attr:`named_gradient` is the flat view.
+        w_gradient, rpm_gradient: dω̄*/dp and d(rpm*)/dp of the peak's location.
+        folds: every converged fold of the curve with its frequency gradients, in branch
+            order; :attr:`primary_folds` are the ones bounding the primary hysteresis.
+        precision: error bound of the peak's ω̄ from its refinement.
+        peak_index: index of the peak in ``response.special``.
+        gear: the parameters; response: the curve it was read from.
+    """
+
+    amplitude_um: float
+    w: float
+    rpm: float
+    mesh_frequency_hz: float
+    gradient: GearParameters
+    w_gradient: GearParameters
+    rpm_gradient: GearParameters
+    folds: tuple[FoldGradient, ...]
+    precision: float
+    peak_index: int
+    gear: GearParameters
+    response: FrequencyResponse
+
+    @property
+    def value(self) -> float:
+        """The objective: peak DTE amplitude (half peak-to-peak), µm."""
+        return self.amplitude_um
+
+    @property
+    def named_gradient(self) -> dict[str, float]:
+        """d(peak µm)/d(parameter) per the unit in each name (half_backlash_um: µm/µm)."""
+        return named_gradient(self.gradient)
+
+    @property
+    def named_w_gradient(self) -> dict[str, float]:
+        return named_gradient(self.w_gradient)
+
+    @property
+    def named_rpm_gradient(self) -> dict[str, float]:
+        return named_gradient(self.rpm_gradient)
+
+    @property
+    def primary_folds(self) -> tuple[FoldGradient, ...]:
+        return tuple(f for f in self.folds if f.primary is not None)
+
+    def to_json(self) -> dict:
+        """JSON-ready record (the ``hypoid-jax sensitivity`` output)."""
+        return {
+            "peak_amplitude_um": self.amplitude_um,
+            "peak_w": self.w,
+            "peak_rpm": self.rpm,
+            "peak_mesh_frequency_hz": self.mesh_frequency_hz,
+            "peak_precision_w": self.precision,
+            "gradient": self.named_gradient,
+            "peak_w_gradient": self.named_w_gradient,
+            "peak_rpm_gradient": self.named_rpm_gradient,
+            "fold_gradients": [f.to_json() for f in self.folds],
+            "parameters": named_values(self.gear),
+        }
+
+    def summary(self, top: int | None = None) -> str:
+        """A text table of the peak and its gradients (largest normalised effect first).
+
+        The normalised effect of a parameter p is (∂A/∂p)·|p|, the change of the peak in µm
+        for a 100 % change of p (zero for zero-valued parameters such as phases at 0).
+        """
+        values = named_values(self.gear)
+        grad = self.named_gradient
+        gw = self.named_w_gradient
+        order = sorted(grad, key=lambda k: -abs(grad[k] * values[k]))
+        order = [k for k in order if k not in ("pinion_teeth", "gear_teeth")]
+        lines = [
+            f"Resonance peak: {self.amplitude_um:.4f} µm at ω̄ = {self.w:.6f}"
+            f" ({self.rpm:.0f} rpm, {self.mesh_frequency_hz:.1f} Hz)",
+            "",
+            f"  {'parameter':<26} {'value':>12} {'dA/dp (µm/unit)':>16} {'dA/dp·p (µm)':>13}"
+            f" {'dω̄/dp':>12}",
+        ]
+        for k in order[:top]:
+            lines.append(
+                f"  {k:<26} {values[k]:12.6g} {grad[k]:16.6g} {grad[k] * values[k]:13.6g}"
+                f" {gw[k]:12.4g}"
+            )
+        if self.folds:
+            lines += ["", "Folds (jump frequencies):"]
+            for f in self.folds:
+                tag = ", ".join(
+                    t
+                    for t in (
+                        f"primary hysteresis {f.primary} edge" if f.primary else "",
+                        f"{f.jump}-sweep jumps here" if f.jump else "",
+                    )
+                    if t
+                )
+                db = f.named_w_gradient["half_backlash_um"]
+                line = f"  ω̄ = {f.w:.6f} ({f.rpm:.0f} rpm), dω̄/db = {db:.6g} /µm"
+                lines.append(line + (f"  [{tag}]" if tag else ""))
+        return "\n".join(lines)
+
+
+# -- picking the peak -------------------------------------------------------------------
+
+
+def select_peak(response: FrequencyResponse, near: float | None = None) -> int:
+    """Index (in ``response.special``) of the resonance peak.
+
+    The largest-amplitude PEAK special point, or with `near` the one whose ω̄ is nearest.
+
+    Raises:
+        SensitivityError: no peak on the curve, or the chosen one's refinement did not
+            converge (its location is then not a verified extremum).
+    """
+    sp = response.special
+    n = int(sp.n)
+    kind = np.asarray(sp.kind[:n])
+    peaks = np.flatnonzero(kind == PEAK)
+    lo, hi = response.bounds
+    if peaks.size == 0:
+        raise SensitivityError(
+            f"no resonance peak (amplitude maximum) on the curve over ω̄ in [{lo:g}, {hi:g}]"
+            f" ({response.n_points} points, run: {response.result}); widen the range or"
+            " start on the resonant branch"
+        )
+    w = np.asarray(sp.u[:n, 2])[peaks]
+    if near is None:
+        k = int(peaks[np.argmax(np.asarray(sp.measures.amplitude[:n])[peaks])])
+    else:
+        k = int(peaks[np.argmin(np.abs(w - float(near)))])
+    if not bool(sp.converged[k]):
+        raise SensitivityError(
+            f"the resonance peak near ω̄ = {float(sp.u[k, 2]):.6g} did not converge in its"
+            f" refinement (precision {float(sp.precision[k]):.3g}); tighten or loosen the"
+            " continuation's refine_tol / refine_max_iter, or choose another peak with near="
+        )
+    return k
+
+
+def _as_response(system, response, w_range, continuation, n_periods, start, progress):
+    """(gear, FrequencyResponse) from the arguments of design_sensitivity."""
+    if isinstance(system, FrequencyResponse):
+        if response is not None:
+            raise TypeError("give the FrequencyResponse once: as the first argument or response=")
+        response, gear = system, system.gear
+        if gear is None:
+            raise ValueError(
+                "design sensitivity needs physical GearParameters: this FrequencyResponse was"
+                " computed for a non-dimensional Model"
+            )
+    elif isinstance(system, GearParameters):
+        gear = system
+    else:
+        raise TypeError(
+            f"design_sensitivity needs GearParameters or a FrequencyResponse, got"
+            f" {type(system).__name__}"
+        )
+    if np.ndim(gear.mass) != 0:
+        raise ValueError(
+            "design_sensitivity takes one parameter set; use design_sensitivities for a batch"
+        )
+    if response is None:
+        response = frequency_response(
+            gear,
+            *w_range,
+            continuation=continuation,
+            n_periods=n_periods,
+            start=start,
+            progress=progress,
+        )
+    elif isinstance(response, Branch):
+        cont = continuation if isinstance(continuation, Continuation) else Continuation()
+        response = FrequencyResponse(
+            branch=response, special=response.special, gear=gear, continuation=cont
+        )
+    elif not isinstance(response, FrequencyResponse):
+        raise TypeError(f"response must be a FrequencyResponse or a Branch, got {response!r}")
+    if response.parameter != "w":
+        raise ValueError(
+            f"the curve continues {response.parameter!r}; design sensitivity needs ω̄ ('w')"
+        )
+    _check_same(gear, response.branch)
+    if response.gear is not gear:  # rpm and µm of this gear set (mass, teeth: not in the model)
+        response = dataclasses.replace(response, gear=gear)
+    return gear, response
+
+
+def _check_same(gear: GearParameters, branch: Branch) -> None:
+    mine = gear.to_model(branch.model.w)
+    for name in ("zeta", "Fm", "stiffness_amp", "stiffness_phase", "ste_amp", "ste_phase"):
+        a, b = np.asarray(getattr(mine, name)), np.asarray(getattr(branch.model, name))
+        if a.shape != b.shape or not np.allclose(a, b, rtol=1e-12, atol=0.0):
+            raise ValueError(
+                f"the curve was computed for other parameters (model.{name} {b.tolist()} vs"
+                f" {a.tolist()} from the gear set)"
+            )
+
+
+# -- assembling the result --------------------------------------------------------------
+
+
+def fold_gradients(response: FrequencyResponse) -> tuple[FoldGradient, ...]:
+    """Every converged fold of a gear set's curve with its frequency gradients.
+
+    Raises:
+        ValueError: the curve has no physical gear set, or is not continued in ω̄.
+    """
+    gear = response.gear
+    if gear is None or response.parameter != "w":
+        raise ValueError("fold gradients need a curve in ω̄ of physical GearParameters")
+    sp = response.special
+    n = int(sp.n)
+    kind = np.asarray(sp.kind[:n])
+    converged = np.asarray(sp.converged[:n])
+    h = response.hysteresis()
+    band = h.band if h.band is not None and h.band[1] > h.band[0] else None
+    jumps = {"up": h.jump_up, "down": h.jump_down}
+    out = []
+    for i in np.flatnonzero((kind == FOLD) & converged):
+        i = int(i)
+        r: FoldSensitivity = _fold(gear, sp.u[i], response.branch.n_periods, response.continuation)
+        w = float(r.w)
+        primary = None
+        if band is not None:
+            if abs(w - band[0]) <= _MATCH:
+                primary = "lower"
+            elif abs(w - band[1]) <= _MATCH:
+                primary = "upper"
+        jump = None
+        for side, js in jumps.items():
+            if any(j.type == "fold" and abs(j.w - w) <= _MATCH for j in js):
+                jump = side if jump is None else "both"
+        _check_finite(r.d_w, f"the fold frequency at ω̄ = {w:.6g}")
+        out.append(
+            FoldGradient(
+                w=w,
+                rpm=float(r.rpm),
+                mesh_frequency_hz=float(gear.mesh_frequency_hz(w)),
+                amplitude_um=float(gear.dte_um(sp.measures.amplitude[i])),
+                w_gradient=_host(r.d_w),
+                rpm_gradient=_host(r.d_rpm),
+                primary=primary,
+                jump=jump,
+                precision=float(sp.precision[i]),
+            )
+        )
+    return tuple(out)
+
+
+def _host(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+def _check_finite(tree, what: str) -> None:
+    if not all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(tree)):
+        raise SensitivityError(
+            f"the gradient of {what} is not finite (a singular implicit system: a degenerate"
+            " extremum, or a point at a fold or a grazing)"
+        )
+
+
+def _result(gear, response, k: int, r: PeakSensitivity, with_folds: bool):
+    w = float(r.w)
+    _check_finite(r.d_amplitude_um, f"the peak at ω̄ = {w:.6g}")
+    _check_finite(r.d_w, f"the peak frequency at ω̄ = {w:.6g}")
+    return DesignSensitivity(
+        amplitude_um=float(r.amplitude_um),
+        w=w,
+        rpm=float(r.rpm),
+        mesh_frequency_hz=float(gear.mesh_frequency_hz(w)),
+        gradient=_host(r.d_amplitude_um),
+        w_gradient=_host(r.d_w),
+        rpm_gradient=_host(r.d_rpm),
+        folds=fold_gradients(response) if with_folds else (),
+        precision=float(response.special.precision[k]),
+        peak_index=k,
+        gear=gear,
+        response=response,
+    )
+
+
+# -- the entry points -------------------------------------------------------------------
+
+
+def design_sensitivity(
+    system: GearParameters | FrequencyResponse,
+    near: float | None = None,
+    w_range: tuple[float, float] = (0.2, 2.0),
+    continuation: Continuation | Mapping | None = None,
+    *,
+    response: FrequencyResponse | Branch | None = None,
+    n_periods: int = 1,
+    start=None,
+    folds: bool = True,
+    progress: bool = False,
+) -> DesignSensitivity:
+    """The resonance peak of a gear set's frequency response and its exact gradients.
+
+    Args:
+        system: physical GearParameters (the curve is computed), or a FrequencyResponse of
+            a gear set (used as it is).
+        near: pick the peak nearest to this ω̄; default the largest-amplitude peak.
+        w_range: (ω̄_min, ω̄_max) of the curve, when it is computed here.
+        continuation: its settings (a Continuation or a dict, see frequency_response); for a
+            `response` Branch, the Continuation it was computed with (default settings if
+            None).
+        response: a FrequencyResponse or Branch already computed for `system` (a Branch of
+            the model ``system.to_model(w)``, continued in ω̄); then nothing is re-run.
+        n_periods: period multiple of the orbits, when the curve is computed here.
+        start: start guess at ω̄_min (see frequency_response), to begin on a chosen branch.
+        folds: also differentiate the frequencies of every converged fold.
+        progress: show the continuation's progress bar.
+
+    Returns:
+        A DesignSensitivity.
+
+    Raises:
+        SensitivityError: no converged peak, or a non-finite gradient.
+        FrequencyResponseError: the curve could not be started.
+        ValueError, TypeError: bad arguments, or a response of other parameters.
+    """
+    gear, response = _as_response(
+        system, response, w_range, continuation, n_periods, start, progress
+    )
+    k = select_peak(response, near)
+    r = _peak(gear, response.special.u[k], response.branch.n_periods, response.continuation)
+    return _result(gear, response, k, r, folds)
+
+
+def _unstack(gears) -> list[GearParameters]:
+    if isinstance(gears, GearParameters):
+        n = np.shape(gears.mass)
+        if len(n) != 1:
+            raise ValueError("stacked GearParameters need one leading batch axis on every leaf")
+        fields = [f.name for f in dataclasses.fields(GearParameters)]
+        # Rebuilt through the constructor: validated, and jax arrays as for any other set.
+        return [GearParameters(**{f: getattr(gears, f)[i] for f in fields}) for i in range(n[0])]
+    return list(gears)
+
+
+def design_sensitivities(
+    gears: GearParameters | Sequence[GearParameters],
+    near: float | Sequence[float | None] | None = None,
+    w_range: tuple[float, float] = (0.2, 2.0),
+    continuation: Continuation | Mapping | None = None,
+    *,
+    n_periods: int = 1,
+    start=None,
+    folds: bool = True,
+    progress: bool = False,
+) -> list[DesignSensitivity]:
+    """design_sensitivity for several parameter sets (same harmonic counts), peak gradients
+    in one ``jax.vmap`` over the stacked sets and peak points.
+
+    Args:
+        gears: a sequence of GearParameters, or GearParameters stacked on a leading axis.
+        near: one ω̄ for all, or one per set (None: the largest peak).
+        start: None, or a sequence of start guesses (one per set, None allowed).
+        The other arguments are those of :func:`design_sensitivity`.
+
+    Notes:
+        The curves run one after the other with one compilation. The peak gradients are one
+        vmapped call (compiled once per batch size). Fold counts differ between sets, so the
+        fold gradients are evaluated one by one (a few ms each once compiled).
+    """
+    members = _unstack(gears)
+    if not members:
+        return []
+    nears = list(near) if isinstance(near, Sequence) else [near] * len(members)
+    starts = list(start) if start is not None else [None] * len(members)
+    if len(nears) != len(members) or len(starts) != len(members):
+        raise ValueError(f"near and start need one entry per parameter set ({len(members)})")
+    responses, picks = [], []
+    for gear, w_near, s in zip(members, nears, starts, strict=True):
+        _, resp = _as_response(gear, None, w_range, continuation, n_periods, s, progress)
+        responses.append(resp)
+        picks.append(select_peak(resp, w_near))
+    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *members)
+    u = jnp.stack([resp.special.u[k] for resp, k in zip(responses, picks, strict=True)])
+    batch = _peak_batch(stacked, u, responses[0].branch.n_periods, responses[0].continuation)
+    out = []
+    for i, (gear, resp, k) in enumerate(zip(members, responses, picks, strict=True)):
+        r = jax.tree.map(lambda x, i=i: x[i], batch)
+        out.append(_result(gear, resp, k, r, folds))
+    return out
+
+
+__all__ = [
+    "DesignSensitivity",
+    "FoldGradient",
+    "SensitivityError",
+    "design_sensitivities",
+    "design_sensitivity",
+    "fold_gradients",
+    "select_peak",
+]

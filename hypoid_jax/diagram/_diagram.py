@@ -1,0 +1,213 @@
+"""The complete bifurcation diagram over a ω̄ range in one call: :func:`bifurcation_diagram`.
+
+Steps (each timed):
+
+1. period_1: the period-1 branch from the low end of the range (frequency_response).
+2. switched: every period-doubled branch, recursively up to `max_period`
+   (:mod:`hypoid_jax._branch_switching`).
+3. sweeps: brute-force up- and down-sweeps by long transients, the Poincaré diagram
+   (:mod:`hypoid_jax._chaos`).
+4. isolas: attractors from the sweeps and from a grid of initial conditions at selected ω̄,
+   located on the branches; those on none are continued both ways (isolas), and their own
+   period doublings switched (:mod:`hypoid_jax._attractors`).
+5. chaos: the largest Lyapunov exponent of each sweep's attractor on the sweep grid, and
+   the windows of chaotic motion.
+
+The :class:`Diagram` (:mod:`hypoid_jax._diagram_result`) holds every branch with its name
+and period, all special points, the sweeps, the attractors, the Lyapunov scan and the chaos
+windows, and writes them to files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from ..continuation import (
+    PERIOD_DOUBLING,
+    Continuation,
+    NamedBranch,
+    make_continuation,
+    strobes,
+    switch_tree,
+)
+from ..engine import Shooting
+from ..model import GearParameters, Model
+from ..response import frequency_response
+from ._attractors import Attractor, IsolaSearch, grid_attractors, locate, place_attractors
+from ._attractors import sweep_attractors as _sweep_attractors
+from ._chaos import ChaosScan, SweepSettings, chaos_windows, lyapunov_scan, poincare_sweeps
+from ._result import Diagram
+
+# -- the run -----------------------------------------------------------------------------
+
+
+def _logger(enabled: bool):
+    start = time.perf_counter()
+
+    def log(message: str) -> None:
+        if enabled:
+            print(f"[{time.perf_counter() - start:7.1f} s] {message}", file=sys.stderr, flush=True)
+
+    return log
+
+
+def bifurcation_diagram(
+    model_or_gear: GearParameters | Model,
+    w_min: float = 0.2,
+    w_max: float = 2.0,
+    *,
+    max_period: int = 4,
+    continuation: Continuation | Mapping | None = None,
+    start=None,
+    sweeps: SweepSettings | None = SweepSettings(),
+    isolas: IsolaSearch | None = IsolaSearch(),
+    chaos: ChaosScan | None = ChaosScan(),
+    shooting: Shooting = Shooting(),
+    progress: bool = True,
+) -> Diagram:
+    """The bifurcation diagram of a gear set (or model) over w_min ≤ ω̄ ≤ w_max.
+
+    Args:
+        model_or_gear: physical GearParameters (then also rpm and µm) or a Model.
+        w_min, w_max: the ω̄ range.
+        max_period: switch period doublings up to this period (2, 4, 8, ...), and detect
+            periods up to it in the sweeps and the attractor search.
+        continuation: Continuation settings (a Continuation or a dict of its fields), as
+            for frequency_response; the same settings serve every branch.
+        start: a guess [X, X'] of the period-1 orbit at w_min (default: a transient).
+        sweeps: the up/down sweep settings; None skips the sweeps (and with them the
+            Lyapunov scan and the sweeps' attractors).
+        isolas: the attractor search; None skips it.
+        chaos: the Lyapunov scan; None skips it.
+        shooting: Newton settings for shooting attractors.
+        progress: report each step on stderr.
+
+    Returns:
+        A Diagram.
+
+    Raises:
+        ValueError: bad arguments (before any computation).
+        FrequencyResponseError: no period-1 orbit at w_min.
+    """
+    if isinstance(max_period, bool) or not isinstance(max_period, int) or max_period < 1:
+        raise ValueError(f"max_period must be an integer >= 1, got {max_period!r}")
+    cont = make_continuation(continuation, w_min, w_max)
+    w_min, w_max = (float(b) for b in cont.bounds)
+    log = _logger(progress)
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+    t_all = time.perf_counter()
+
+    # 1. period-1 branch
+    t0 = time.perf_counter()
+    log(f"P1: continuing the period-1 branch over ω̄ in [{w_min:g}, {w_max:g}]")
+    r = frequency_response(
+        model_or_gear, w_min, w_max, continuation=cont, start=start, progress=False
+    )
+    gear, model = r.gear, r.branch.model
+    p1 = NamedBranch("P1", r.branch, end="left the range" if r.ok else r.result)
+    log(f"  P1: {p1.n_points} points, {int(r.special.n)} special points ({p1.end})")
+    branches = [p1]
+    taken = {"P1"}
+    timings["period_1"] = time.perf_counter() - t0
+
+    # 2. period doublings, recursively
+    t0 = time.perf_counter()
+    branches += switch_tree([p1], cont, max_period, taken, log, notes)
+    timings["switched"] = time.perf_counter() - t0
+
+    # 3. sweeps
+    up = down = None
+    if sweeps is not None:
+        t0 = time.perf_counter()
+        ws = sweeps.frequencies(w_min, w_max)
+        log(f"sweeps: up and down over {ws.size} frequencies")
+        up, down = poincare_sweeps(model, ws, sweeps, max_period, cont.integrator)
+        timings["sweeps"] = time.perf_counter() - t0
+
+    # 4. attractors and isolas
+    attractors: list[Attractor] = []
+    if isolas is not None or up is not None:
+        t0 = time.perf_counter()
+        raw: list[Attractor] = []
+        if up is not None and (isolas is None or isolas.use_sweeps):
+            raw += _sweep_attractors(up) + _sweep_attractors(down)
+        if isolas is not None:
+            ws = isolas.frequencies(w_min, w_max)
+            log(f"isolas: {isolas.grid**2} initial conditions at {ws.size} frequencies")
+            for w in ws:
+                raw += grid_attractors(model, float(w), isolas, max_period, cont.integrator)
+        log(f"  locating {sum(a.periodic for a in raw)} periodic attractors on the branches")
+        attractors, new = place_attractors(model, raw, branches, cont, shooting, taken, log)
+        if new:
+            branches += switch_tree(new, cont, max_period, taken, log, notes)
+            attractors = _relocate(model, attractors, branches, cont, shooting)
+        off = [a for a in attractors if a.periodic and a.branch is None]
+        if off:
+            notes.append(
+                f"{len(off)} periodic attractor(s) on no computed branch (unstable when shot,"
+                " or continuation failed): " + ", ".join(f"P{a.period}@{a.w:.4f}" for a in off)
+            )
+        timings["isolas"] = time.perf_counter() - t0
+
+    # 5. Lyapunov scan and chaos windows
+    scan, windows = None, []
+    if chaos is not None and up is not None:
+        t0 = time.perf_counter()
+        log("chaos: Lyapunov exponents along the sweeps")
+        scan = lyapunov_scan(model, up, down, chaos, max_period, cont.integrator)
+        windows = chaos_windows(scan)
+        bad = int(np.sum(scan.sum_error >= chaos.sum_tol))
+        if bad:
+            notes.append(f"{bad} Lyapunov row(s) failed the check |λ1 + λ2 + 2ζ| < {chaos.sum_tol}")
+        timings["chaos"] = time.perf_counter() - t0
+
+    for b in branches:
+        sp = b.branch.special
+        k = int(sp.n)
+        unconverged = [
+            float(sp.u[i, 2])
+            for i in range(k)
+            if int(sp.kind[i]) == PERIOD_DOUBLING and not bool(sp.converged[i])
+        ]
+        if unconverged and 2 * b.period <= max_period:
+            notes.append(
+                f"{b.name}: period doubling(s) not converged, not switched: "
+                + ", ".join(f"{w:.5f}" for w in unconverged)
+            )
+        if k >= sp.kind.shape[0]:
+            notes.append(f"{b.name}: the special-point buffer is full; later ones are missing")
+    timings["total"] = time.perf_counter() - t_all
+    log(f"done in {timings['total']:.1f} s")
+    return Diagram(
+        branches=tuple(branches),
+        gear=gear,
+        model=model,
+        bounds=(w_min, w_max),
+        max_period=max_period,
+        continuation=cont,
+        sweep_up=up,
+        sweep_down=down,
+        attractors=tuple(attractors),
+        lyapunov=scan,
+        chaos_windows=tuple(windows),
+        timings=timings,
+        notes=tuple(notes),
+    )
+
+
+def _relocate(model, attractors, branches, cont, shooting):
+    """Locate again the periodic attractors that were on no branch (new branches exist)."""
+    out = []
+    for a in attractors:
+        if a.periodic and a.s is not None and a.branch is None:
+            ring = strobes(model.with_w(a.w), a.s, a.period, cont)
+            name, d = locate(model, a.w, ring, branches, shooting)
+            a = dataclasses.replace(a, branch=name, distance=d)
+        out.append(a)
+    return out

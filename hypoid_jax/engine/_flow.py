@@ -1,0 +1,349 @@
+"""The event-segmented flow: the state after one or n forcing periods, exact at every switch.
+
+Each segment integrates the smooth field of one frozen contact region with diffrax until the
+event "left the region" fires. The event has no root finder, so the solve stops at the end of
+the real step that crossed the surface; the switch is then located with real solver steps
+(a second-order Taylor guess followed by a Newton correction), never from the dense
+interpolant, which would cap the accuracy near 1e-10.
+
+By default the switch time carries no derivative (`stop_gradient`), applied to the time
+alone while the state is stepped onto the surface: the fields of both regions agree there
+(the saltation matrix is the identity), so first derivatives with respect to the initial
+state and every model parameter are exact, and they stay well-conditioned at slow switches.
+Second derivatives (the sensitivity of a peak's frequency) depend on the switch time's own
+derivative; `Integrator(differentiate_roots=True)` keeps it (a stop_gradient there makes
+them O(1) wrong), at the price of a 1/X' factor near grazing switches.
+"""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float, Int
+
+from ..model import BACK, DRIVE, SEPARATED, Model, exit_condition, phase_field, region_of
+from ._orbit_statistics import OrbitStatistics, StatisticsSolver, step_integrals
+from ._results import RESULTS
+from ._solver import Dopri8Stages
+from ._stepping import GrazingSafeController
+
+_TERM = diffrax.ODETerm(phase_field)
+_LANDING_NEWTON_STEPS = 2  # Taylor guess then Newton; residual ε changes the state by O(ε²)
+
+
+class Integrator(eqx.Module):
+    """Integration settings of the period map.
+
+    Attributes:
+        rtol, atol: tolerances of the adaptive Runge–Kutta solver (per segment).
+        max_steps: step capacity of one segment (static).
+        max_segments: capacity of contact segments per call, i.e. switches + 1 (static).
+        dtmax: largest step in mesh phase (rad); the grazing-safe cap applies below it.
+        differentiate_roots: differentiate switch and extremum phases (static; needed only
+            for second derivatives).
+        solver: the diffrax solver (explicit Runge–Kutta; by default Dopri8 in lean code,
+            `Dopri8Stages`).
+    """
+
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    max_steps: int = eqx.field(static=True, default=4096)
+    max_segments: int = eqx.field(static=True, default=32)
+    dtmax: float = 0.25
+    differentiate_roots: bool = eqx.field(static=True, default=False)
+    solver: diffrax.AbstractSolver = Dopri8Stages()
+
+
+class Flow(eqx.Module):
+    """What one call of the segmented flow returns.
+
+    Attributes:
+        y: state [X, X'] at the end.
+        switch_phase: mesh phase θ of each contact switch (padded with +inf).
+        switch_region: contact region entered at each switch (padded with 2).
+        n_switches: number of switches found.
+        initial_region: contact region at the start.
+        samples: states at the requested phases, or None.
+        statistics: the orbit's integrals and extreme candidates, or None.
+        result: a RESULTS code.
+    """
+
+    y: Float[Array, " 2"]
+    switch_phase: Float[Array, " K"]
+    switch_region: Int[Array, " K"]
+    n_switches: Int[Array, ""]
+    initial_region: Int[Array, ""]
+    samples: Float[Array, "S 2"] | None
+    statistics: OrbitStatistics | None
+    result: RESULTS
+
+
+def _step_solver(integrator):
+    """The solver of the few single steps (landing on a switch, locating extremes): its
+    stages stay one compact loop on every backend, so each call site compiles to little."""
+    solver = integrator.solver
+    return Dopri8Stages(unroll=1) if isinstance(solver, Dopri8Stages) else solver
+
+
+def _rk_step(integrator, t0, t1, y0, args, dense=False):
+    """One real step of the solver from t0 to t1 (either direction); with `dense`, also its
+    stage increments k."""
+    solver = _step_solver(integrator)
+    state = solver.init(_TERM, t0, t1, y0, args)
+    y1, _, info, _, _ = solver.step(_TERM, t0, t1, y0, args, state, made_jump=False)
+    return (y1, info["k"]) if dense else y1
+
+
+def _taylor_root(g, g1, g2, lo, hi):
+    """Root Δ ∈ [lo, hi] nearest 0 of g + g1 Δ + g2 Δ²/2, falling back to the linear root."""
+    safe_g1 = jnp.where(g1 == 0, 1.0, g1)
+    linear = jnp.where(g1 == 0, 0.0, -g / safe_g1)
+    a, b = 0.5 * g2, g1
+    disc = b**2 - 4 * a * g
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    q = -0.5 * (b + jnp.where(b >= 0, sq, -sq))
+    safe_a = jnp.where(a == 0, 1.0, a)
+    safe_q = jnp.where(q == 0, 1.0, q)
+    roots = jnp.stack([q / safe_a, g / safe_q])
+    ok = (roots >= lo) & (roots <= hi) & (disc >= 0) & (a != 0) & (q != 0)
+    nearest = jnp.min(jnp.where(ok, jnp.abs(roots), jnp.inf))
+    best = jnp.where(ok & (jnp.abs(roots) == nearest), roots, 0.0).sum()
+    return jnp.clip(jnp.where(jnp.isfinite(nearest), best, linear), lo, hi)
+
+
+def newton_along_orbit(integrator, args, t, y, lo, hi, residual, n_steps):
+    """Move (t, y) along the orbit, with real solver steps, to a root of a state function.
+
+    `residual(t, y, args, dy)` returns g and its first two θ-derivatives (dy = dy/dθ); each
+    iteration takes the Taylor root nearest to the current phase within [lo, hi] and steps
+    there.
+    The phase carries no derivative unless `integrator.differentiate_roots`: first derivatives
+    are exact either way (the fields of both regions agree on a switching surface, and X is
+    stationary at an extremum); second derivatives need the root's implicit derivative.
+    """
+
+    def newton(carry, _):
+        t, y = carry
+        root_inputs = (t, y, args, lo, hi)
+        if not integrator.differentiate_roots:
+            # The root carries no derivative, so neither does its residual: evaluated on
+            # stopped inputs, its (nested) derivatives are traced without the outer tangents.
+            root_inputs = lax.stop_gradient(root_inputs)
+        t_r, y_r, args_r, lo_r, hi_r = root_inputs
+        g, g1, g2 = residual(t_r, y_r, args_r, phase_field(t_r, y_r, args_r))
+        t_new = t_r + _taylor_root(g, g1, g2, lo_r - t_r, hi_r - t_r)
+        return (t_new, _rk_step(integrator, t, t_new, y, args)), None
+
+    (t, y), _ = lax.scan(newton, (t, y), None, length=n_steps)
+    return t, y
+
+
+def _land_on_surface(integrator, t_b, y_b, t_lo, args):
+    """Step back from the end of the crossing step onto the surface X = ±1 it crossed."""
+    model, region = args
+    surface = jnp.where(region == SEPARATED, jnp.sign(y_b[0]), region)
+
+    def distance(t, y, args_, dy):  # g = X − surface; X_θ = X'/ω̄, X_θθ = (X')_θ/ω̄
+        return y[0] - surface, dy[0], dy[1] / args_[0].w
+
+    t_s, y_s = newton_along_orbit(
+        integrator, args, t_b, y_b, t_lo, t_b, distance, _LANDING_NEWTON_STEPS
+    )
+    return t_s, y_s, surface
+
+
+def _inside(y, region):
+    """y with X moved strictly inside `region` if it lies on (or a rounding error beyond) its
+    boundary, e.g. a state just landed on a switching surface.
+
+    diffrax fires an event on any sign change of the exit condition, so a segment must start
+    with the condition > 0: a start value of 0 fires at once, and a start value of the wrong
+    sign (a landing residual of 1e-16) hides the next crossing, e.g. the way back out of a
+    shallow grazing dip. The shift (the residual plus one ulp) carries no derivative.
+    """
+    x = y[0]
+    one_in, one_out = jnp.nextafter(1.0, 0.0), jnp.nextafter(1.0, 2.0)
+    lo = jnp.where(region == DRIVE, one_out, jnp.where(region == BACK, -jnp.inf, -one_in))
+    hi = jnp.where(region == DRIVE, jnp.inf, jnp.where(region == BACK, -one_out, one_in))
+    return y.at[0].add(lax.stop_gradient(jnp.clip(x, lo, hi) - x))
+
+
+class _LoopState(eqx.Module):
+    t: Float[Array, ""]
+    y: Float[Array, " 2"]
+    region: Int[Array, ""]
+    n_seg: Int[Array, ""]
+    switch_phase: Float[Array, " K"]
+    switch_region: Int[Array, " K"]
+    samples: Float[Array, "S 2"] | None
+    statistics: OrbitStatistics | None
+    result: RESULTS
+
+
+def _discount_overshoot(integrator, stats, t_s, y_s, t_b, args):
+    """Statistics less the integrals over [t_s, t_b]: the crossing step ran past the switch
+    at t_s to t_b (one step of the old region's field over that interval, as the solver took)."""
+    y_start = lax.stop_gradient(y_s)
+    _, k = _rk_step(integrator, t_s, t_b, y_start, args, dense=True)
+    tableau = _step_solver(integrator).tableau
+    return stats.add(-step_integrals(tableau, t_s, t_b, y_start, k, stats.x_ref, stats.n_periods))
+
+
+def segmented_flow(
+    model: Model,
+    y0: Float[Array, " 2"],
+    t_end,
+    integrator: Integrator = Integrator(),
+    sample_phases: Float[Array, " S"] | None = None,
+    statistics_periods: int | None = None,
+) -> Flow:
+    """Integrate from mesh phase 0 to t_end, switching contact regions exactly.
+
+    Args:
+        model: the non-dimensional model.
+        y0: initial state [X, X'].
+        t_end: final mesh phase (2π n for n forcing periods).
+        integrator: integration settings.
+        sample_phases: increasing phases in [0, t_end] at which to record the state.
+        statistics_periods: gather OrbitStatistics over the run, an orbit of this many
+            forcing periods (static; harmonics are multiples of 1/n of the mesh frequency).
+    """
+    y0 = jnp.asarray(y0, dtype=float)
+    t_end = jnp.asarray(t_end, dtype=float)
+    k = integrator.max_segments
+    controller = GrazingSafeController(
+        diffrax.PIDController(rtol=integrator.rtol, atol=integrator.atol), integrator.dtmax
+    )
+    event = diffrax.Event(exit_condition, direction=False, root_finder=None)
+    region0 = region_of(y0)
+
+    def cond(s: _LoopState):
+        return (s.t < t_end) & (s.n_seg < k) & (s.result == RESULTS.successful)
+
+    def body(s: _LoopState):
+        args = (model, s.region)
+        subs = [diffrax.SubSaveAt(t1=True)]
+        if sample_phases is not None:
+            subs.append(diffrax.SubSaveAt(ts=jnp.clip(sample_phases, s.t, t_end)))
+        gather = s.statistics is not None
+        saveat = diffrax.SaveAt(subs=subs, solver_state=gather)
+        solver = (
+            StatisticsSolver(integrator.solver, s.statistics, integrator.dtmax)
+            if gather
+            else integrator.solver
+        )
+        sol = diffrax.diffeqsolve(
+            _TERM,
+            solver,
+            s.t,
+            t_end,
+            None,
+            s.y,
+            args,
+            saveat=saveat,
+            stepsize_controller=controller,
+            event=event,
+            max_steps=integrator.max_steps,
+            adjoint=diffrax.ForwardMode(),
+            throw=False,
+        )
+        t_b, y_b = sol.ts[0][-1], sol.ys[0][-1]
+        switched = sol.result == diffrax.RESULTS.event_occurred
+        ok = switched | (sol.result == diffrax.RESULTS.successful)
+        t_s, y_s, surface = _land_on_surface(integrator, t_b, y_b, s.t, args)
+        new_region = jnp.where(s.region == SEPARATED, surface.astype(int), SEPARATED)
+        t_next = jnp.where(switched, t_s, t_end)
+        y_next = jnp.where(switched, _inside(y_s, new_region), y_b)
+        stats = s.statistics
+        if gather:
+            stats = sol.solver_state[1]
+            landed = _discount_overshoot(integrator, stats, t_s, y_s, t_b, args)
+            landed = landed.offer(t_s, y_s, args, integrator.dtmax)
+            stats = jax.tree.map(lambda a, b: jnp.where(switched, a, b), landed, stats)
+        samples = s.samples
+        if sample_phases is not None:
+            mine = (sample_phases >= s.t)[:, None]
+            samples = jnp.where(mine, sol.ys[1], samples)
+        slot = jnp.minimum(s.n_seg, k - 1)
+        switch_phase = s.switch_phase.at[slot].set(
+            jnp.where(switched, lax.stop_gradient(t_s), s.switch_phase[slot])
+        )
+        switch_region = s.switch_region.at[slot].set(
+            jnp.where(switched, new_region, s.switch_region[slot])
+        )
+        result = RESULTS.where(ok, RESULTS.successful, RESULTS.ode_failed)
+        result = RESULTS.where(jnp.all(jnp.isfinite(y_next)) | ~ok, result, RESULTS.nonfinite)
+        return _LoopState(
+            t=t_next,
+            y=y_next,
+            region=jnp.where(switched, new_region, s.region),
+            n_seg=s.n_seg + switched.astype(int),
+            switch_phase=switch_phase,
+            switch_region=switch_region,
+            samples=samples,
+            statistics=stats,
+            result=result,
+        )
+
+    init = _LoopState(
+        t=jnp.zeros(()),
+        y=_inside(y0, region0),
+        region=region0,
+        n_seg=jnp.zeros((), int),
+        switch_phase=jnp.full((k,), jnp.inf),
+        switch_region=jnp.full((k,), 2),
+        samples=None if sample_phases is None else jnp.zeros((sample_phases.shape[0], 2)),
+        statistics=None
+        if statistics_periods is None
+        else OrbitStatistics.start(0.0, y0, (model, region0), integrator.dtmax, statistics_periods),
+        result=RESULTS.successful,
+    )
+    final = lax.while_loop(cond, body, init)
+    result = RESULTS.where(
+        (final.t < t_end) & (final.result == RESULTS.successful),
+        RESULTS.too_many_switches,
+        final.result,
+    )
+    return Flow(
+        y=final.y,
+        switch_phase=final.switch_phase,
+        switch_region=final.switch_region,
+        n_switches=final.n_seg,
+        initial_region=region0,
+        samples=final.samples,
+        statistics=final.statistics,
+        result=result,
+    )
+
+
+def period_map(model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()) -> Flow:
+    """The state after n forcing periods (mesh phase 0 → 2π n) from y0."""
+    return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator)
+
+
+def measured_period(
+    model: Model, y0, n_periods: int = 1, integrator: Integrator = Integrator()
+) -> Flow:
+    """The period map (over n periods) with the orbit statistics of its response measures."""
+    return segmented_flow(
+        model, y0, 2 * jnp.pi * n_periods, integrator, statistics_periods=n_periods
+    )
+
+
+def sample_phases(n_periods: int, samples_per_period: int) -> Float[Array, " S"]:
+    """Equally spaced phases over n periods, endpoint excluded."""
+    total = n_periods * samples_per_period
+    return jnp.arange(total) * (2 * jnp.pi * n_periods / total)
+
+
+def sampled_period(
+    model: Model,
+    y0,
+    n_periods: int = 1,
+    samples_per_period: int = 256,
+    integrator: Integrator = Integrator(),
+) -> Flow:
+    """The period map with the orbit sampled at equally spaced phases (dense output)."""
+    phases = sample_phases(n_periods, samples_per_period)
+    return segmented_flow(model, y0, 2 * jnp.pi * n_periods, integrator, phases)

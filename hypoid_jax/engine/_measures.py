@@ -1,0 +1,165 @@
+"""Response measures of a periodic orbit, non-dimensional and in physical units."""
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Complex, Float, Int
+
+from ..model import BACK, SEPARATED, GearParameters, Model, phase_field, region_backlash, region_of
+from ._flow import Flow, Integrator, measured_period, newton_along_orbit
+from ._orbit_statistics import FORCE_MAX, N_HARMONICS, X_MAX, X_MIN, OrbitStatistics
+
+NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
+REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
+_EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best candidate; the value is stationary
+
+
+class Measures(eqx.Module):
+    """Non-dimensional response measures of one orbit (X = δ/b, τ = ω_n t).
+
+    Attributes:
+        x_max, x_min: extremes of X, located on the orbit (X' = 0) with real solver steps.
+        amplitude: (x_max − x_min)/2.
+        mean, rms: mean of X and RMS of X about its mean (integrals over the orbit).
+        force_max, force_min: extremes of the elastic mesh force κ·fb(X) (units of k0 b);
+            the maximum is located on the orbit (dF/dθ = 0), the minimum is the smallest at
+            the solver's step ends.
+        accel_max: max |X''| (d²X/dτ²) at the solver's step ends, the gear-body acceleration
+            (noise proxy).
+        regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
+        harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
+            mean; Fourier integrals over the orbit).
+        first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
+            n-period orbit: for n ≥ 2 the lowest subharmonic, which changes sign (relative
+            to a neighbour) where a period-doubled branch passes through its parent.
+    """
+
+    x_max: Float[Array, ""]
+    x_min: Float[Array, ""]
+    amplitude: Float[Array, ""]
+    mean: Float[Array, ""]
+    rms: Float[Array, ""]
+    force_max: Float[Array, ""]
+    force_min: Float[Array, ""]
+    accel_max: Float[Array, ""]
+    regime: Int[Array, ""]
+    harmonics: Float[Array, " H"]
+    first_bin: Complex[Array, ""]
+
+    @classmethod
+    def placeholder(cls) -> "Measures":
+        """All-NaN measures (regime −1): padding for fixed-capacity buffers."""
+        nan = jnp.full((), jnp.nan)
+        return cls(
+            *(nan,) * 8,
+            regime=jnp.full((), -1),
+            harmonics=jnp.full(N_HARMONICS, jnp.nan),
+            first_bin=jnp.full((), jnp.nan, dtype=complex),
+        )
+
+
+def contact_regime(flow: Flow) -> Int[Array, ""]:
+    """Worst contact regime visited by a flow (initial region and every switch)."""
+    valid = jnp.arange(flow.switch_region.shape[0]) < flow.n_switches
+    regions = jnp.where(valid, flow.switch_region, flow.initial_region)
+    lost = jnp.any(regions == SEPARATED) | (flow.initial_region == SEPARATED)
+    back = jnp.any(regions == BACK) | (flow.initial_region == BACK)
+    return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
+
+
+def _along_flow(fn, args):
+    """(t, y) ↦ d fn/dθ along the flow of one contact region (a JVP in the flow direction)."""
+
+    def derivative(t, y):
+        return jax.jvp(fn, (t, y), (jnp.ones_like(t), phase_field(t, y, args)))[1]
+
+    return derivative
+
+
+def _stationary_point(model, integrator, t, y, lo, hi, fn):
+    """State where d fn(model, θ, y)/dθ = 0 in [lo, hi], from a candidate (t, y): Newton with
+    real solver steps on the root's quadratic Taylor model (exact derivatives along the flow
+    by nested JVPs, so two iterations converge from a step away)."""
+
+    def residual(t_, y_, args, dy):  # args: the model (derivatives stopped, usually), region
+        g = _along_flow(functools.partial(fn, args[0]), args)
+        g1 = _along_flow(g, args)
+        g2 = _along_flow(g1, args)
+        return g(t_, y_), g1(t_, y_), g2(t_, y_)
+
+    args = (model, region_of(y))
+    return newton_along_orbit(integrator, args, t, y, lo, hi, residual, _EXTREMUM_NEWTON_STEPS)
+
+
+def _located_extremes(model, integrator, stats: OrbitStatistics):
+    """(x_max, x_min, force_max) located on the orbit from their best candidates: where
+    X' = 0 for the extremes of X, where dF/dθ = 0 for the elastic mesh force κ(θ)·fb(X).
+
+    The three are one Newton along the orbit, vmapped over the candidates, rather than three
+    (a third of the code to trace and compile; the arithmetic is negligible). The force is
+    fb restricted to its candidate's region, smooth along that region's flow, and never below
+    the best step end's value (e.g. when the maximum sits at a switch).
+    """
+    best = stats.best  # rows X_MAX, X_MIN, FORCE_MAX: [value, θ, X, X', θ_lo, θ_hi]
+    is_force = jnp.arange(best.shape[0]) == FORCE_MAX
+
+    def locate(t0, y0, lo, hi, force_row):
+        region = region_of(y0)
+
+        def value(model_, t, y):
+            return jnp.where(force_row, model_.kappa(t) * region_backlash(y[0], region), y[0])
+
+        t, y = _stationary_point(model, integrator, t0, y0, lo, hi, value)
+        return value(model, t, y)
+
+    located = jax.vmap(locate)(best[:, 1], best[:, 2:4], best[:, 4], best[:, 5], is_force)
+    return located[X_MAX], located[X_MIN], jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])
+
+
+def measures_from_flow(
+    model: Model, flow: Flow, n_periods: int, integrator: Integrator = Integrator()
+) -> Measures:
+    """Measures of the orbit whose statistics `flow` gathered (a measured_period)."""
+    stats = flow.statistics
+    span = 2 * jnp.pi * n_periods
+    q = stats.integrals / span
+    mean = q[0]
+    h = N_HARMONICS - 1
+    coefficients = 2.0 * (q[2 : 2 + h] - 1j * q[2 + h :])  # as 2·rfft/N of dense samples
+    x_max, x_min, force_max = _located_extremes(model, integrator, stats)
+    return Measures(
+        x_max=x_max,
+        x_min=x_min,
+        amplitude=0.5 * (x_max - x_min),
+        mean=mean,
+        rms=jnp.sqrt(jnp.maximum(q[1] - (mean - stats.x_ref) ** 2, 0.0)),
+        force_max=force_max,
+        force_min=stats.force_min,
+        accel_max=stats.accel_max,
+        regime=contact_regime(flow),
+        harmonics=jnp.concatenate([mean[None], jnp.abs(coefficients)]),
+        first_bin=coefficients[0],
+    )
+
+
+def measure_orbit(
+    model: Model, s, n_periods: int = 1, integrator: Integrator = Integrator()
+) -> Measures:
+    """Integrate the orbit through s over n periods and compute its response measures."""
+    flow = measured_period(model, s, n_periods, integrator)
+    return measures_from_flow(model, flow, n_periods, integrator)
+
+
+def physical_measures(measures: Measures, gear: GearParameters) -> dict:
+    """Physical-unit view of the measures: DTE (µm), mesh force (N), dynamic factor, m/s²."""
+    return {
+        "dte_max_um": gear.dte_um(measures.x_max),
+        "dte_min_um": gear.dte_um(measures.x_min),
+        "dte_pp_um": gear.dte_um(measures.x_max - measures.x_min),
+        "dte_rms_um": gear.dte_um(measures.rms),
+        "max_mesh_force_N": gear.force_n(measures.force_max),
+        "dynamic_factor": gear.force_n(measures.force_max) / gear.mean_force,
+        "max_dte_acceleration_m_s2": gear.acceleration(measures.accel_max),
+    }

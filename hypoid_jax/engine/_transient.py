@@ -1,0 +1,77 @@
+"""Transient time histories: many forcing periods from given initial conditions."""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, Float
+
+from ..model import Model
+from ._flow import Integrator, period_map, sampled_period
+from ._results import RESULTS
+
+
+class Transient(eqx.Module):
+    """A simulated time history.
+
+    Attributes:
+        phase: mesh phase θ = ω̄ τ of every sample (rad); τ = θ/ω̄.
+        y: states [X, X'] at those phases.
+        strobe: states at the start of every period (stroboscopic / Poincaré samples), and
+            the final state as the last row.
+        result: worst RESULTS code over the periods.
+    """
+
+    phase: Float[Array, " S"]
+    y: Float[Array, "S 2"]
+    strobe: Float[Array, "P+1 2"]
+    result: RESULTS
+
+
+def simulate(
+    model: Model,
+    y0,
+    n_periods: int,
+    samples_per_period: int = 64,
+    integrator: Integrator = Integrator(),
+) -> Transient:
+    """Integrate n_periods forcing periods from y0, sampling each period evenly."""
+    y0 = jnp.asarray(y0, dtype=float)
+
+    def one_period(carry, _):
+        y, result = carry
+        flow = sampled_period(model, y, 1, samples_per_period, integrator)
+        result = RESULTS.where(result == RESULTS.successful, flow.result, result)
+        return (flow.y, result), (y, flow.samples)
+
+    (y_end, result), (strobe, samples) = lax.scan(
+        one_period, (y0, RESULTS.successful), None, length=n_periods
+    )
+    k = jnp.arange(n_periods * samples_per_period)
+    phase = k * (2 * jnp.pi / samples_per_period)
+    return Transient(
+        phase=phase,
+        y=samples.reshape(-1, 2),
+        strobe=jnp.concatenate([strobe, y_end[None]]),
+        result=result,
+    )
+
+
+def settle(
+    model: Model, y0, n_periods: int, period: int = 1, integrator: Integrator = Integrator()
+):
+    """The state after n_periods forcing periods (no sampling), and the RESULTS code."""
+
+    def one(_, carry):
+        y, result = carry
+        flow = period_map(model, y, period, integrator)
+        result = RESULTS.where(result == RESULTS.successful, flow.result, result)
+        return flow.y, result
+
+    return lax.fori_loop(
+        0, n_periods // period, one, (jnp.asarray(y0, dtype=float), RESULTS.successful)
+    )
+
+
+def static_equilibrium(model: Model) -> Float[Array, " 2"]:
+    """Rest state under the mean load on the drive flank, X = 1 + F̄m (κ ≈ 1)."""
+    return jnp.stack([1.0 + model.Fm, jnp.zeros_like(model.Fm)])

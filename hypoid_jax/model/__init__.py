@@ -1,0 +1,25 @@
+"""The model wing: what is solved, and nothing of how.
+
+Gear parameters in physical units and the non-dimensional model (pytrees), the equations
+(backlash, mesh force, contact regions and their exit conditions), the closed-form linear
+steady state, config loading and the named physical parameters. It imports no other wing.
+"""
+
+from ._config import ConfigError, Problem, load_problem
+from ._equations import (
+    BACK,
+    DRIVE,
+    SEPARATED,
+    acceleration,
+    backlash,
+    exit_condition,
+    mesh_force,
+    phase_field,
+    region_backlash,
+    region_of,
+)
+from ._linear import linear_state
+from ._named_parameters import named_gradient, named_values, parameter_names, with_named
+from ._params import GearParameters, Model, gear_parameters, min_stiffness_ratio, reference_gear
+
+load_config = load_problem  # the public name: a TOML file (or None, the reference set)
