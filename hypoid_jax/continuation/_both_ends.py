@@ -3,7 +3,7 @@
 Two runs of the same compiled loop, one from each end of the range, advance chunk by chunk
 in two threads (XLA runs a call on its calling thread, so the two use both cores) until the
 last point of one lies on the path of the other; they are then joined there
-(:func:`hypoid_jax._joining.join_met`). The work balances itself: the runs meet where each
+(:func:`._joining.join_met`). The work balances itself: the runs meet where each
 has spent the same time. Special points are refined by each run between its own points,
 and at the junction by the run whose bracket holds it.
 

@@ -1,7 +1,7 @@
 """Recursive branch switching at period doublings: the tree of period-2ᵏn branches.
 
 At each converged period-doubling (PD) point of a period-n branch the period-2n branch is
-started along the −1 eigenvector (:func:`hypoid_jax._switching.period_doubled_start`) and
+started along the −1 eigenvector (:func:`._switching.period_doubled_start`) and
 continued in one direction only: the other direction is the same family of orbits shifted
 by n forcing periods. A period-2n branch born at one PD point usually ends where it meets
 its parent again, at another PD point (the engine stops it at the rejoin bracket); that
@@ -236,7 +236,7 @@ def _match_pd(u_end: np.ndarray, parent: NamedBranch, pds: list[int]):
 def _switch(model: Model, u_pd, n: int, cont: Continuation, log) -> Branch | None:
     """The period-2n branch from a PD point, or None if every try lands on the parent.
 
-    The start (:func:`hypoid_jax._switching.period_doubled_start`) corrects on the plane
+    The start (:func:`._switching.period_doubled_start`) corrects on the plane
     normal to [v, 0]. Where the parent's tangent is nearly along [v, 0], or the child turns
     back within the first step (a fold right at the doubling), a first step of the usual
     size converges onto the parent (a period-n orbit, lowest subharmonic zero) and the

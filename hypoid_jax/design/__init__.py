@@ -6,13 +6,6 @@ physical parameters, and `minimize_peak`. It builds on the response, continuatio
 engine and model wings.
 """
 
-from ._design import (
-    DesignSensitivity,
-    FoldGradient,
-    SensitivityError,
-    design_sensitivities,
-    design_sensitivity,
-    fold_gradients,
-    select_peak,
-)
+from ._design import design_sensitivities, design_sensitivity, fold_gradients, select_peak
 from ._minimize_peak import PeakDesign, minimize_peak
+from ._results import DesignSensitivity, FoldGradient, SensitivityError

@@ -2,9 +2,9 @@
 
 :func:`minimize_peak` runs SciPy's bounded quasi-Newton method (L-BFGS-B) on the peak DTE
 amplitude of the frequency-response curve, with the exact gradient of
-:func:`hypoid_jax._design.design_sensitivity`; every evaluation re-runs the curve (the value
+:func:`hypoid_jax.design._design.design_sensitivity`; every evaluation re-runs the curve (the value
 and the gradient of one point come from one curve). The design variables are named
-parameters (:mod:`hypoid_jax._named_parameters`, e.g. ``half_backlash_um``, ``mean_force_N``)
+parameters (:mod:`hypoid_jax.model._named_parameters`, e.g. ``half_backlash_um``, ``mean_force_N``)
 and are scaled to [0, 1] by their bounds, so that variables in µm and in N are comparable.
 
 The objective is the peak of the computed curve: the largest-amplitude peak (or the one
@@ -21,7 +21,8 @@ import numpy as np
 
 from ..continuation import Continuation, FrequencyResponseError
 from ..model import GearParameters, named_values, with_named
-from ._design import DesignSensitivity, SensitivityError, design_sensitivity
+from ._design import design_sensitivity
+from ._results import DesignSensitivity, SensitivityError
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -1,10 +1,10 @@
 """Non-periodic motion: Poincaré sweeps, a Lyapunov-exponent scan, and chaos windows.
 
 The Poincaré (stroboscopic) bifurcation diagram is a brute-force up-sweep and down-sweep in
-ω̄ (:func:`hypoid_jax._sweep.sweep`): X(kT) of the recorded periods against ω̄, with the
+ω̄ (:func:`hypoid_jax.response._sweep.sweep`): X(kT) of the recorded periods against ω̄, with the
 smallest period detected there. At every `every`-th sweep frequency, the largest Lyapunov
 exponent of the attractor each sweep settled on is computed by the QR method over
-`n_periods` forcing periods (:func:`hypoid_jax._lyapunov.lyapunov_exponents`, batched with
+`n_periods` forcing periods (:func:`hypoid_jax.engine._lyapunov.lyapunov_exponents`, batched with
 vmap), with the check |λ1 + λ2 + 2ζ| (the flow's divergence is −2ζ).
 
 A frequency is labelled

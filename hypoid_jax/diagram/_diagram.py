@@ -4,16 +4,16 @@ Steps (each timed):
 
 1. period_1: the period-1 branch from the low end of the range (frequency_response).
 2. switched: every period-doubled branch, recursively up to `max_period`
-   (:mod:`hypoid_jax._branch_switching`).
+   (:mod:`hypoid_jax.continuation._branch_switching`).
 3. sweeps: brute-force up- and down-sweeps by long transients, the Poincaré diagram
-   (:mod:`hypoid_jax._chaos`).
+   (:mod:`hypoid_jax.diagram._chaos`).
 4. isolas: attractors from the sweeps and from a grid of initial conditions at selected ω̄,
    located on the branches; those on none are continued both ways (isolas), and their own
-   period doublings switched (:mod:`hypoid_jax._attractors`).
+   period doublings switched (:mod:`hypoid_jax.diagram._attractors`).
 5. chaos: the largest Lyapunov exponent of each sweep's attractor on the sweep grid, and
    the windows of chaotic motion.
 
-The :class:`Diagram` (:mod:`hypoid_jax._diagram_result`) holds every branch with its name
+The :class:`Diagram` (:mod:`hypoid_jax.diagram._result`) holds every branch with its name
 and period, all special points, the sweeps, the attractors, the Lyapunov scan and the chaos
 windows, and writes them to files.
 """

@@ -276,7 +276,7 @@ class Diagram:
         return "\n".join(lines)
 
     def plot(self, fig=None):
-        """Draw the diagram (see hypoid_jax._diagram_plot.plot_diagram); returns the Figure."""
+        """Draw the diagram (see hypoid_jax.diagram._plot.plot_diagram); returns the Figure."""
         from ._plot import plot_diagram
 
         return plot_diagram(self, fig=fig)

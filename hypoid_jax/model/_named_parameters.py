@@ -8,7 +8,7 @@ numbered from 1 (the harmonic order n):
     pinion_teeth, gear_teeth
 
 Values in these units come from :func:`named_values`, are set with :func:`with_named`, and a
-gradient pytree (derivatives per SI unit, as :mod:`hypoid_jax._sensitivity` returns them)
+gradient pytree (derivatives per SI unit, as :mod:`hypoid_jax.design._sensitivity` returns them)
 becomes derivatives per named unit with :func:`named_gradient`: e.g. a derivative in µm per
 metre of half backlash becomes ``half_backlash_um`` in µm per µm. Tooth counts are
 integers; their entries are derivatives of the continuous formula (they enter the rpm only).

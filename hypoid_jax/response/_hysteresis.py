@@ -28,7 +28,7 @@ exist or loses stability):
 5. The sweep ends at the upper end of the range or where the computed branch ends.
    A down-sweep is the mirror image (start at the high end, follow decreasing ω̄).
 
-Long transient sweeps of the reference set (hypoid_jax._sweep, step 0.0025 in ω̄) land on
+Long transient sweeps of the reference set (hypoid_jax.response._sweep, step 0.0025 in ω̄) land on
 the same jumps: folds at 0.4412, 0.6406 (after a period-2 excursion from the doubling at
 0.5307 back to the reverse doubling at 0.6142) and 0.8025 up, 0.5935, 0.5251, 0.4014 down.
 

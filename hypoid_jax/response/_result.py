@@ -232,7 +232,7 @@ class FrequencyResponse:
 
     def hysteresis(self) -> Hysteresis:
         """Jumps of quasi-static up- and down-sweeps over the range and the primary-resonance
-        hysteresis width (the rule: the docstring of hypoid_jax._hysteresis)."""
+        hysteresis width (the rule: the docstring of hypoid_jax.response._hysteresis)."""
         return self._hysteresis
 
     # -- text, plots, files ----------------------------------------------------------
@@ -290,7 +290,7 @@ class FrequencyResponse:
         return "\n".join(lines)
 
     def plot(self, ax=None, y: str = "amplitude"):
-        """Plot the curve (see hypoid_jax.plotting.plot_frc); returns the Axes."""
+        """Plot the curve (see hypoid_jax.response._plotting.plot_frc); returns the Axes."""
         from ._plotting import plot_frc
 
         return plot_frc(self, ax=ax, y=y)

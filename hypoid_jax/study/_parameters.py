@@ -48,7 +48,7 @@ _GEAR_SCALARS = {
 }
 _GEAR_HARMONICS = {
     "ste_amplitude": ("ste_amplitude", "m"),
-    "ste_harmonic": ("ste_amplitude", "m"),  # the spelling of hypoid_jax._named_parameters
+    "ste_harmonic": ("ste_amplitude", "m"),  # the spelling of hypoid_jax.model._named_parameters
     "ste_phase": ("ste_phase", "rad"),
     "stiffness_ratio": ("stiffness_ratio", "-"),
     "stiffness_phase": ("stiffness_phase", "rad"),

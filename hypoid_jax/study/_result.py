@@ -13,12 +13,12 @@ from ._store import branch_of, chunk_paths, read_chunk_arrays
 
 
 class StudyResult:
-    """A study directory (see hypoid_jax._study_store for its files).
+    """A study directory (see hypoid_jax.study._store for its files).
 
     Attributes:
         directory: the folder.
         summary: DataFrame, one row per set: ``set``, the varied parameters, then the
-            summary columns (hypoid_jax._study_summary.SUMMARY_COLUMNS).
+            summary columns (hypoid_jax.study._summary.SUMMARY_COLUMNS).
         sets: DataFrame of the parameter sets.
         special_points: DataFrame of every refined special point (column ``set``).
     """

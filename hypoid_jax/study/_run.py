@@ -2,8 +2,8 @@
 
 The sets are cut into chunks of `chunk_size` (in order, so neighbours in a grid, which have
 similar curves and so similar work under vmap, share a chunk). Each chunk is one call of
-the vmapped, jitted continuation (:mod:`hypoid_jax._study_worker`); its files are written
-the moment it comes back (:mod:`hypoid_jax._study_store`), so an interrupted study loses
+the vmapped, jitted continuation (:mod:`hypoid_jax.study._worker`); its files are written
+the moment it comes back (:mod:`hypoid_jax.study._store`), so an interrupted study loses
 only the chunks in flight, and a rerun with the same definition computes only the rest.
 
 Local workers are fresh processes (spawned, never forked: JAX is not fork-safe), one XLA
@@ -177,7 +177,7 @@ def run_study(
 
     Args:
         study: the definition.
-        out: the directory (created); layout in hypoid_jax._study_store. If it holds chunks
+        out: the directory (created); layout in hypoid_jax.study._store. If it holds chunks
             of the same study (same sets, range, settings and chunk size), only the missing
             chunks are computed; files of another study there are an error.
         workers: 1 computes in this process (reusing its compiled functions); N ≥ 2 uses N

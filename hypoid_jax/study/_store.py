@@ -8,7 +8,7 @@ Layout of ``DIR``:
     chunks/cNNNNN.json    per chunk: the summary rows and special points (written last: a
                           chunk counts as done once its .json exists)
     summary.csv           one row per set: the parameters and the summary (see
-                          hypoid_jax._study_summary); also summary.parquet when pyarrow is there
+                          hypoid_jax.study._summary); also summary.parquet when pyarrow is there
     special_points.csv    every refined special point, with its set number
     branches.nc           every branch on a common ``point`` dimension, NaN padded (xarray)
 

@@ -3,7 +3,7 @@
 A :class:`Study` is the definition: a base parameter set, the parameters to vary and their
 values (a grid, by default, or a zipped list, or an explicit table of sets, e.g. from CSV),
 the ω̄ range and the continuation settings shared by every curve. :func:`run_study`
-(in :mod:`hypoid_jax._study_run`) computes it into a directory that opens in one line with
+(in :mod:`hypoid_jax.study._run`) computes it into a directory that opens in one line with
 pandas or xarray, resumes where an interrupted run stopped, and runs locally on both cores
 or on a Dask cluster.
 
@@ -12,7 +12,7 @@ or on a Dask cluster.
     result = run_study(study, "backlash_load")
     result.summary                      # pandas DataFrame, one row per set
 
-Parameter names and units: :mod:`hypoid_jax._study_params`. In a TOML configuration the
+Parameter names and units: :mod:`hypoid_jax.study._parameters`. In a TOML configuration the
 same definition is a ``[study]`` table (see :meth:`Study.from_config`).
 """
 
@@ -68,7 +68,7 @@ class Study:
 
     Args:
         parameters: {name: values} (a list, or one number held fixed). Names and units:
-            hypoid_jax._study_params (e.g. ``half_backlash_um``, ``mean_force``, ``zeta``,
+            hypoid_jax.study._parameters (e.g. ``half_backlash_um``, ``mean_force``, ``zeta``,
             ``ste_amplitude_1_um``, ``stiffness_ratio_1``, ``Fm_bar``; non-dimensional
             ``Fm``, ``ste_amp_1`` ... for a Model base).
         base: GearParameters (outputs also in µm, rpm, N), a Model, or a config Problem;

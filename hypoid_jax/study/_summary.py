@@ -1,7 +1,7 @@
 """One summary row per frequency-response curve of a study (the primary-resonance facts).
 
 Read off a :class:`FrequencyResponse`: its refined special points, its stable/unstable
-points and the quasi-static sweep jumps of :mod:`hypoid_jax._hysteresis`. Lists (fold
+points and the quasi-static sweep jumps of :mod:`hypoid_jax.response._hysteresis`. Lists (fold
 frequencies, jumps, intervals) are written as ``;``-separated text so that the row stays a
 flat table row in CSV and parquet alike; :func:`parse_list` reads them back.
 """

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from helpers import run_notebook_small
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "sensitivity.ipynb"
+NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "sensitivity.ipynb"
 
 
 def test_sensitivity_notebook_runs_small(tmp_path, monkeypatch):

@@ -23,7 +23,7 @@ from scipy.integrate import solve_ivp
 
 from hypoid_jax import cli
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 
 # The reference set (DESIGN.md §1), written out independently of the package.

@@ -3,7 +3,8 @@ the hysteresis rule.
 
 Every run here uses the reference set over a short range (ω̄ ∈ [0.9, 1.3]: one period
 doubling, ~9 points) with the same static settings (capacity 64, period 1), so that the
-module-level compiled functions of hypoid_jax._frc compile once for the whole file; the
+module-level compiled functions of hypoid_jax.continuation._compiled compile once for the
+whole file; the
 CLI runs in-process for the same reason.
 """
 
@@ -464,7 +465,7 @@ def test_reference_curve_special_points():
     assert r.ok and all(row["converged"] for row in table)
     np.testing.assert_allclose(folds, [0.4014, 0.4412, 0.5251, 0.5935, 0.6406, 0.8025], atol=2e-4)
     np.testing.assert_allclose(pds, [0.5307, 0.6142, 1.1790, 1.8033], atol=2e-4)
-    # Long transient sweeps (hypoid_jax._sweep, step 0.0025) jump at the same frequencies.
+    # Long transient sweeps (hypoid_jax.response._sweep, step 0.0025) jump at the same frequencies.
     h = r.hysteresis()
     up = [(round(j.w, 4), j.type, j.amplitude_to is None) for j in h.jump_up]
     assert up == [

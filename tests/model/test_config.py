@@ -10,7 +10,7 @@ import pytest
 import hypoid_jax as hj
 from hypoid_jax.model._config import REFERENCE, ConfigError, load_problem, problem_from_dict
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 # The reference set written out by hand in SI units (DESIGN.md §1), independent of the loader.
 REFERENCE_SI = dict(

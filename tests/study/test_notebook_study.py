@@ -5,7 +5,7 @@ from pathlib import Path
 
 from helpers import run_notebook_small
 
-NOTEBOOK = Path(__file__).resolve().parents[1] / "notebooks" / "parameter_study.ipynb"
+NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "parameter_study.ipynb"
 
 
 def test_parameter_study_notebook_runs_small(tmp_path, monkeypatch):

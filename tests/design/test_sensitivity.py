@@ -1,4 +1,4 @@
-"""Design sensitivity of the resonance peak (hypoid_jax._design over _sensitivity).
+"""Design sensitivity of the resonance peak (hypoid_jax.design._design over _sensitivity).
 
 The exact gradients are checked against central finite differences of the whole pipeline:
 for each step h the curve is re-computed from scratch at p ± h (a new start orbit, the
