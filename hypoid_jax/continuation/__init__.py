@@ -28,6 +28,7 @@ from ._branch_switching import (
     strobes,
     switch_tree,
 )
+from ._certificate import Certificates, certify
 from ._checkpoint import fingerprint
 from ._compiled import quiet_padding, state_shape
 from ._config_table import DEFAULT_RANGE, continuation_table

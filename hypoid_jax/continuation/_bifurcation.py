@@ -148,6 +148,7 @@ class SpecialPoints(eqx.Module):
         measures: its response measures (amplitude, x_min, ...).
         precision: error bound of λ (last refinement step or bracket width).
         test_value: the test function at the refined point.
+        residual: max |G(u)| = max |y(nT) − s| at the refined orbit (the shooting defect).
         converged: every corrector in the refinement converged and the iteration settled.
         n: number of special points stored.
     """
@@ -159,6 +160,7 @@ class SpecialPoints(eqx.Module):
     measures: Measures
     precision: Float[Array, " K"]
     test_value: Float[Array, " K"]
+    residual: Float[Array, " K"]
     converged: Bool[Array, " K"]
     n: Int[Array, ""]
 
@@ -172,11 +174,14 @@ class SpecialPoints(eqx.Module):
             measures=jax.tree.map(lambda a: jnp.broadcast_to(a, (capacity,) + a.shape), padding),
             precision=jnp.full(capacity, jnp.nan),
             test_value=jnp.full(capacity, jnp.nan),
+            residual=jnp.full(capacity, jnp.nan),
             converged=jnp.zeros(capacity, bool),
             n=jnp.zeros((), int),
         )
 
-    def add(self, kind, index, u, mu, measures, precision, test_value, converged, where):
+    def add(
+        self, kind, index, u, mu, measures, precision, test_value, residual, converged, where
+    ):
         """Append one point when `where` holds (and capacity remains)."""
         i = jnp.minimum(self.n, self.kind.shape[0] - 1)
         room = where & (self.n < self.kind.shape[0])
@@ -192,6 +197,7 @@ class SpecialPoints(eqx.Module):
             measures=jax.tree.map(put, self.measures, measures),
             precision=put(self.precision, precision),
             test_value=put(self.test_value, test_value),
+            residual=put(self.residual, residual),
             converged=put(self.converged, converged),
             n=self.n + room.astype(int),
         )

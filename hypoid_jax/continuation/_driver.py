@@ -4,7 +4,8 @@
 closed-form linear steady state corrected by Newton, else a transient from rest then
 Newton), continues it with the compiled loop in chunks driven from Python (progress bar,
 optional checkpoint after every chunk), from both ends of the range at once where it can,
-and returns the branch with its refined special points.
+and returns the branch with its refined special points, each listed once and certified
+(:mod:`._certificate`; a point that fails is re-examined by a finer run of its bracket).
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ from . import _compiled
 from ._bifurcation import SpecialPoints
 from ._both_ends import continue_from_both_ends
 from ._branch import Branch
+from ._certificate import Certificates, unique
 from ._checkpoint import fingerprint, load, save
+from ._joining import select_special
 from ._progress import Progress
+from ._retry import recertify
 from ._settings import Continuation, set_parameter
 
 DEFAULT_CHUNK = 16
@@ -41,9 +45,10 @@ def run_continuation(
     checkpoint: str | os.PathLike | None,
     both_ends: bool,
     progress: bool,
-) -> tuple[Branch, SpecialPoints]:
-    """The branch through the orbit at the model's parameter value (cont.bounds[0]) and its
-    special points; arguments as :func:`hypoid_jax.frequency_response` (already checked).
+) -> tuple[Branch, SpecialPoints, Certificates]:
+    """The branch through the orbit at the model's parameter value (cont.bounds[0]), its
+    special points and their certificates; arguments as
+    :func:`hypoid_jax.frequency_response` (already checked).
 
     Raises:
         FrequencyResponseError: no periodic orbit found at the range start.
@@ -98,4 +103,7 @@ def run_continuation(
         )
     finally:
         bar.close()
-    return branch, _compiled.compiled_special_points(branch, cont)
+    special = _compiled.compiled_special_points(branch, cont)
+    special = select_special(special, unique(special))
+    special, certificates = recertify(branch, special, cont, _compiled)
+    return branch, special, certificates

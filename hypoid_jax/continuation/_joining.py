@@ -42,7 +42,7 @@ def _pad(a, length):
     return _on_device(_padded(a, length))
 
 
-def _select_special(sp: SpecialPoints, keep) -> SpecialPoints:
+def select_special(sp: SpecialPoints, keep) -> SpecialPoints:
     """The special points where `keep` (over all rows) holds, in their order, first."""
     keep = np.asarray(keep) & (np.arange(sp.kind.shape[0]) < int(sp.n))
     order = np.concatenate([np.nonzero(keep)[0], np.nonzero(~keep)[0]])
@@ -62,7 +62,7 @@ def truncate(branch: Branch, n: int, also_special=None) -> Branch:
     keep = np.asarray(sp.index) < n
     if also_special is not None:
         keep |= np.asarray(also_special)
-    special = _select_special(sp, keep)
+    special = select_special(sp, keep)
     return eqx.tree_at(lambda b: (b.special, b.n), branch, (special, _on_device(n)))
 
 
@@ -168,21 +168,34 @@ def extend(head: Branch, tail: Branch) -> Branch:
     return merge_opposite(reversed_branch(head), tail)
 
 
+def _chord_fit(point, a, b, t_a, t_b):
+    """(τ, within): the position of `point` along each chord [a, b] (rows; 0 at a, 1 at b)
+    and whether its distance to the chord is within the sagitta tolerance."""
+    chord = b - a
+    length2 = np.sum(chord**2, axis=-1)
+    safe = np.where(length2 > 0, length2, 1.0)
+    tau = np.sum((point - a) * chord, axis=-1) / safe
+    distance = np.linalg.norm(point - (a + tau[..., None] * chord), axis=-1)
+    turn = np.arccos(np.clip(np.sum(t_a * t_b, axis=-1), -1.0, 1.0))
+    tol = np.sqrt(length2) * (turn / 4 + _SAGITTA_MARGIN)
+    return tau, (length2 > 0) & (distance <= tol)
+
+
+def on_chord(point, a, b, t_a, t_b, margin: float = 1e-9) -> bool:
+    """Whether `point` lies on the chord from branch point a to b (unit tangents t_a, t_b)."""
+    tau, within = _chord_fit(point, a[None], b[None], t_a[None], t_b[None])
+    return bool(within[0] and -margin <= tau[0] <= 1 + margin)
+
+
 def meeting_segment(point, tangent, u, t) -> int | None:
     """j such that `point` (with unit `tangent`) lies on the chord between points j and
     j + 1 of a path (points `u`, unit tangents `t`, NumPy) along the same curve in the
     opposite direction; None if it lies on none."""
     if len(u) < 2:
         return None
-    a, chord = u[:-1], u[1:] - u[:-1]
-    length2 = np.sum(chord**2, axis=1)
-    safe = np.where(length2 > 0, length2, 1.0)
-    tau = np.sum((point - a) * chord, axis=1) / safe
-    distance = np.linalg.norm(point - (a + tau[:, None] * chord), axis=1)
-    turn = np.arccos(np.clip(np.sum(t[:-1] * t[1:], axis=1), -1.0, 1.0))
-    tol = np.sqrt(length2) * (turn / 4 + _SAGITTA_MARGIN)
+    tau, within = _chord_fit(point, u[:-1], u[1:], t[:-1], t[1:])
     opposed = (t[:-1] @ -tangent > _OPPOSED) & (t[1:] @ -tangent > _OPPOSED)
-    on = (length2 > 0) & (tau >= 0) & (tau <= 1) & (distance <= tol) & opposed
+    on = within & (tau >= 0) & (tau <= 1) & opposed
     hits = np.flatnonzero(on)
     return int(hits[0]) if hits.size else None
 

@@ -25,6 +25,7 @@ over parameter sets (result codes, never exceptions, inside).
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Complex, Float, Int
 
@@ -32,7 +33,12 @@ from ..engine import RESULTS, Measures, floquet_multipliers
 from ..model import Model
 from ._bifurcation import (
     BRANCH_POINT,
+    FOLD,
+    GRAZING_BACK,
+    GRAZING_LOSS,
     N_KINDS,
+    NEIMARK_SACKER,
+    PERIOD_DOUBLING,
     REJOIN,
     Illinois,
     SpecialPoints,
@@ -64,6 +70,7 @@ class _Point(eqx.Module):
     multipliers: Complex[Array, " 2"]
     stable: Bool[Array, ""]
     det_error: Float[Array, ""]
+    residual: Float[Array, ""]  # max |G(u)| of its evaluation
     measures: Measures
     psi: Float[Array, " 6"]
 
@@ -104,6 +111,7 @@ def _converged_point(model, ev: Evaluation, u, t_prev, n_periods, cont, referenc
         multipliers=mu,
         stable=jnp.max(jnp.abs(mu)) < 1.0,
         det_error=det_error,
+        residual=jnp.max(jnp.abs(ev.defect)),
         measures=ev.measures,
         psi=test_functions(t, mu, ev.measures, ev.amplitude_gradient, reference_bin),
     )
@@ -171,6 +179,26 @@ def predict(base: _Point, eta, first: Float[Array, "2 3"], second: Float[Array, 
     return jnp.where(usable, hermite, base.u + eta * base.tangent)
 
 
+# The test functions that guard the step (a sign change and back within one step would go
+# unseen): the fold, the multipliers' distances to ±1 and to the unit circle, the grazings.
+_GUARDED = np.array(
+    [FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK]
+)
+_GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
+
+
+def _guarded_step(base: _Point, point: _Point):
+    """The longest next step from `point` that no guarded test function heading for zero
+    can cross zero and come back within: _GUARD_REACH times the distance at which the line
+    through its values at `base` and `point` reaches zero (inf if none is heading there)."""
+    eta = jnp.abs(base.tangent @ (point.u - base.u))
+    psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
+    slope = (psi_p - psi_b) / jnp.where(eta > 0, eta, 1.0)
+    heading = (psi_p * slope < 0) & jnp.isfinite(psi_b) & jnp.isfinite(psi_p) & (eta > 0)
+    reach = _GUARD_REACH * jnp.abs(psi_p) / jnp.where(heading, jnp.abs(slope), 1.0)
+    return jnp.min(jnp.where(heading, reach, jnp.inf))
+
+
 def _nodes(p: _Point) -> Float[Array, "2 3"]:
     return jnp.stack([p.u, p.tangent])
 
@@ -205,6 +233,7 @@ def init(
         multipliers=jnp.full(2, jnp.nan, dtype=complex),
         stable=jnp.asarray(False),
         det_error=jnp.asarray(jnp.nan),
+        residual=jnp.asarray(jnp.nan),
         measures=measures,
         psi=jnp.full(N_KINDS, jnp.nan),
     )
@@ -320,7 +349,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     max_angle = 0.5 * jnp.arccos(cont.min_turn)
     grow = jnp.where(turn_angle * grow > max_angle, jnp.minimum(grow, 1.0), grow)
     grow = jnp.where(turn_angle > max_angle, jnp.minimum(grow, 0.7), grow)
-    ds_next = state.ds * grow
+    ds_next = jnp.minimum(state.ds * grow, _guarded_step(base, point))
     ds_accept = jnp.where(first, state.ds, jnp.clip(ds_next, cont.ds_min, cont.ds_max))
     start_refine = accept & jnp.any(flags)
 
@@ -341,6 +370,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         last_trial.measures,
         jnp.where(failed, jnp.nan, illinois.precision()),
         last_trial.psi[state.kind],
+        last_trial.residual,
         # A rejoin sits on the crossing of two branches, where the corrector may land on
         # either: it is bracketed, not refined (match it to the parent's doubling point).
         converged & settled & (state.kind != REJOIN),

@@ -100,7 +100,7 @@ def frequency_response(
         if guess.shape != (2,) or not np.all(np.isfinite(guess)):
             raise ValueError(f"start must be a finite state [X, X'], got {guess!r}")
 
-    branch, special = run_continuation(
+    branch, special, certificates = run_continuation(
         model,
         cont,
         n_periods,
@@ -111,7 +111,9 @@ def frequency_response(
         progress=progress,
     )
     name = "ω̄" if parameter == "w" else parameter
-    response = FrequencyResponse(branch=branch, special=special, gear=gear, continuation=cont)
+    response = FrequencyResponse(
+        branch=branch, special=special, gear=gear, continuation=cont, certificates=certificates
+    )
     if not response.ok:
         warnings.warn(
             f"the continuation stopped early: {response.result}; the branch holds"
@@ -122,6 +124,13 @@ def frequency_response(
         warnings.warn(
             f"the special-point buffer ({special.kind.shape[0]}) is full; later ones are"
             " missing (raise Continuation.special_capacity)",
+            stacklevel=2,
+        )
+    if not response.all_certified:
+        k = int(np.sum(~certificates.certified))
+        warnings.warn(
+            f"{k} special point(s) failed their certificate (see the 'certified' and 'reason'"
+            " columns of special_points_table())",
             stacklevel=2,
         )
     return response

@@ -14,7 +14,15 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from ..continuation import GRAZING_SURFACE, KIND_NAMES, Branch, Continuation, SpecialPoints
+from ..continuation import (
+    GRAZING_SURFACE,
+    KIND_NAMES,
+    Branch,
+    Certificates,
+    Continuation,
+    SpecialPoints,
+    certify,
+)
 from ..engine import N_HARMONICS, REGIME_NAMES, RESULTS, physical_measures
 from ..model import GearParameters, Model
 from ._hysteresis import Hysteresis, hysteresis
@@ -53,6 +61,11 @@ SPECIAL_KEYS = (
     "multipliers",
     "precision",
     "converged",
+    "certified",
+    "reason",
+    "grazing_induced",
+    "near_grazing",
+    "residual",
     "branch_index",
 )
 
@@ -119,12 +132,26 @@ class FrequencyResponse:
         gear: the physical GearParameters, or None for a non-dimensional Model (then the
             physical columns are NaN and no rpm axis is drawn).
         continuation: the Continuation used (its bounds are the requested range).
+        certificates: the special points' Certificates (None: computed from the branch on
+            first use, without the re-examination `frequency_response` makes).
     """
 
     branch: Branch
     special: SpecialPoints
     gear: GearParameters | None
     continuation: Continuation
+    certificates: Certificates | None = None
+
+    @functools.cached_property
+    def _certificates(self) -> Certificates:
+        return self.certificates if self.certificates is not None else certify(
+            self.branch, self.special
+        )
+
+    @property
+    def all_certified(self) -> bool:
+        """Every special point passed its certificate."""
+        return bool(np.all(self._certificates.certified))
 
     # -- basic facts ------------------------------------------------------------------
     @property
@@ -201,6 +228,10 @@ class FrequencyResponse:
         cols["test_value"] = _np(sp.test_value[:k])
         cols["converged"] = _np(sp.converged[:k]).astype(bool)
         cols["branch_index"] = _np(sp.index[:k]).astype(int)
+        c = self._certificates
+        cols["certified"], cols["reason"] = c.certified[:k], list(c.reason[:k])
+        cols["grazing_induced"], cols["near_grazing"] = c.grazing_induced[:k], c.near_grazing[:k]
+        cols["residual"] = c.residual[:k]
         cols["multipliers"] = [
             [[float(m.real), float(m.imag)] for m in row] for row in _np(sp.multipliers[:k])
         ]
@@ -213,8 +244,13 @@ class FrequencyResponse:
         (contact_loss or back_flank for a grazing, else None), w, rpm, amplitude,
         dte_pp_um, multipliers ([[re, im], ...]), precision (error bound in the continued
         parameter), converged (False: the refinement did not settle; the point is flagged,
-        not a verified solution), branch_index (it lies between branch points
-        branch_index − 1 and branch_index). Values are None where not available.
+        not a verified solution), certified (every check of its certificate passed:
+        converged, shooting residual, on its bracket, the defining condition of its type;
+        see hypoid_jax.continuation._certificate), reason (why not, else None),
+        grazing_induced (its test function changes sign across a grazing, not through
+        zero), near_grazing (the orbit passes within 1e-3 of a contact surface), residual
+        (max |y(nT) − s|), branch_index (it lies between branch points branch_index − 1 and
+        branch_index). Values are None where not available.
         """
         cols = self._special_columns()
         keys = ([self.parameter] if self.parameter != "w" else []) + list(SPECIAL_KEYS)
@@ -254,14 +290,22 @@ class FrequencyResponse:
         ]
         table = self.special_points_table()
         if table:
-            head = f"  {'type':<28} {p:>9} {'rpm':>8} {'amplitude':>10}  converged"
+            head = f"  {'type':<34} {p:>9} {'rpm':>8} {'amplitude':>10}  certified"
             lines.append(head)
+            doubtful = []
             for row in table:
                 kind = row["type"] + (f" ({row['surface']})" if row["surface"] else "")
+                kind += " (grazing-induced)" if row["grazing_induced"] else ""
                 rpm = f"{row['rpm']:8.0f}" if row["rpm"] is not None else f"{'-':>8}"
                 amp = _fmt(row["amplitude"], 10, 4)
-                conv = "yes" if row["converged"] else "NO"
-                lines.append(f"  {kind:<28} {_fmt(row[self.parameter], 9, 5)} {rpm} {amp}  {conv}")
+                ok = "yes" if row["certified"] else "NO"
+                at = _fmt(row[self.parameter], 9, 5)
+                lines.append(f"  {kind:<34} {at} {rpm} {amp}  {ok}")
+                if not row["certified"]:
+                    doubtful.append(f"  {row['type']} at {p} = {at.strip()}: {row['reason']}")
+            if doubtful:
+                lines += ["", "Not certified (do not trust these without a closer look):"]
+                lines += doubtful
         else:
             lines.append("  none")
         h = self.hysteresis()

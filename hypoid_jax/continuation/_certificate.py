@@ -1,0 +1,216 @@
+"""Certificates of refined special points: is the point what its type says, where it says?
+
+The loop refines a special point by regula falsi on its test function between two branch
+points. That iteration "settles" also where the test function jumps instead of crossing
+zero (next to a grazing the multipliers move with infinite slope) or where a corrector
+slid off the bracket; the point is then not a fold, a period doubling, ... . Each refined
+point is checked here, on the host, from what the loop stored:
+
+- converged: every corrector of the refinement converged and the iteration settled;
+- residual: the shooting defect max |y(nT) − s| at the point is below RESIDUAL_TOL;
+- bracket: the point lies on its bracket [index − 1, index] of the branch (its arclength
+  along the left point's tangent between the two ends, its state within the sagitta
+  tolerance of the chord: the rule that joins two runs, `_joining.on_chord`);
+- condition, the defining condition of its type, to CONDITION_TOL:
+    fold             a real multiplier at +1, and the ω̄-component of the tangent at 0
+                     (relative to its values at the bracket ends);
+    period doubling  a real multiplier at −1;
+    Neimark–Sacker   a complex pair on the unit circle;
+    branch point     a real multiplier at +1 off a fold (det(Φ − I) = 0, t_λ ≠ 0);
+    grazing          x_min at +1 (contact loss) or −1 (back flank);
+    peak             dA/dη at 0 (no multiplier condition).
+  and the test function at the point is near zero relative to its values at the bracket
+  ends (a jump across the bracket leaves it at the size of those values).
+
+A point that fails only its condition while a grazing lies in its bracket (x_min on the two
+sides of ±1 at the bracket ends) is a transition induced by the grazing: its test function
+changes sign across the grazing, not through zero. It is reported as such.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ._bifurcation import (
+    BRANCH_POINT,
+    FOLD,
+    GRAZING_BACK,
+    GRAZING_LOSS,
+    KIND_NAMES,
+    NEIMARK_SACKER,
+    PEAK,
+    PERIOD_DOUBLING,
+    REJOIN,
+    SpecialPoints,
+)
+from ._branch import Branch
+from ._joining import on_chord
+
+RESIDUAL_TOL = 1e-7  # max |G|: Newton stops at an update of ~1e-9 (solve tight, check looser)
+CONDITION_TOL = 1e-3  # a multiplier's distance to ±1 (or to the unit circle), x_min to ±1
+RELATIVE_TOL = 1e-3  # |ψ(point)| against max |ψ| at the bracket ends
+NEAR_GRAZING = 1e-3  # |x_min ∓ 1| below this: the orbit nearly touches a contact surface
+
+
+@dataclasses.dataclass(frozen=True)
+class Certificates:
+    """One entry per special point (arrays over the first `special.n` rows).
+
+    Attributes:
+        certified: every check passed.
+        reason: why not (None where certified).
+        grazing_induced: the test function changes sign across a grazing, not through zero.
+        near_grazing: the orbit passes within NEAR_GRAZING of a contact surface.
+        residual: max |G| at the point.
+        condition: the defining condition's value (distance of the multiplier to ±1, of the
+            pair to the unit circle, of x_min to ±1; NaN for a peak).
+        bracket_position: the point's arclength in its bracket, 0 at the left end, 1 at
+            the right (NaN without a bracket).
+    """
+
+    certified: np.ndarray
+    reason: tuple
+    grazing_induced: np.ndarray
+    near_grazing: np.ndarray
+    residual: np.ndarray
+    condition: np.ndarray
+    bracket_position: np.ndarray
+
+
+def _real(mu) -> np.ndarray:
+    return np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
+
+
+def condition_value(kind: int, mu: np.ndarray, x_min: float) -> float:
+    """The defining condition of `kind` at multipliers `mu` (2,) and x_min (0 when met)."""
+    real = _real(mu)
+    if kind in (FOLD, BRANCH_POINT):
+        return float(np.min(np.where(real, np.abs(mu.real - 1.0), np.inf)))
+    if kind == PERIOD_DOUBLING:
+        return float(np.min(np.where(real, np.abs(mu.real + 1.0), np.inf)))
+    if kind == NEIMARK_SACKER:
+        return abs(float(np.abs(mu[0])) - 1.0) if not real.all() else np.inf
+    if kind == GRAZING_LOSS:
+        return abs(x_min - 1.0)
+    if kind == GRAZING_BACK:
+        return abs(x_min + 1.0)
+    return np.nan
+
+
+def _test_value(kind: int, mu: np.ndarray, x_min: float, t_lam: float) -> float:
+    """The test function of `kind` from stored point data (as `test_functions` has it)."""
+    if kind == FOLD:
+        return t_lam
+    if kind == PERIOD_DOUBLING:
+        return float(np.real((1 + mu[0]) * (1 + mu[1])))
+    if kind == BRANCH_POINT:
+        return float(np.real((1 - mu[0]) * (1 - mu[1])))
+    if kind == NEIMARK_SACKER:
+        return float(np.abs(mu[0] * mu[1]) - 1.0)
+    if kind == GRAZING_LOSS:
+        return x_min - 1.0
+    if kind == GRAZING_BACK:
+        return x_min + 1.0
+    return np.nan
+
+
+def _grazing_between(x_a: float, x_b: float) -> bool:
+    return any(np.sign(x_a - c) * np.sign(x_b - c) < 0 for c in (1.0, -1.0))
+
+
+def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificates:
+    """The certificates of the special points (default: the branch's own)."""
+    sp = branch.special if special is None else special
+    k = int(sp.n)
+    u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+    mu_b, x_min_b = np.asarray(branch.multipliers), np.asarray(branch.measures.x_min)
+    n = int(branch.n)
+    out = {name: [] for name in ("certified", "reason", "grazing_induced", "near_grazing")}
+    out.update(residual=np.asarray(sp.residual)[:k], condition=[], bracket_position=[])
+    for i in range(k):
+        kind, index = int(sp.kind[i]), int(sp.index[i])
+        u_c, mu_c = np.asarray(sp.u[i]), np.asarray(sp.multipliers[i])
+        x_min = float(sp.measures.x_min[i])
+        reasons = []
+        if kind == REJOIN:
+            reasons.append("a rejoin is bracketed, not refined")
+        elif not bool(sp.converged[i]):
+            reasons.append("the refinement did not converge")
+        residual = float(out["residual"][i])
+        if not residual <= RESIDUAL_TOL:
+            reasons.append(f"shooting residual {residual:.1e} above {RESIDUAL_TOL:.0e}")
+        position, grazing = np.nan, False
+        if 1 <= index < n:
+            a, b = index - 1, index
+            chord = u[b] - u[a]
+            position = float(t[a] @ (u_c - u[a]) / (t[a] @ chord)) if t[a] @ chord else np.nan
+            if not on_chord(u_c, u[a], u[b], t[a], t[b]):
+                reasons.append("the point lies off its bracket")
+            grazing = _grazing_between(float(x_min_b[a]), float(x_min_b[b]))
+            if kind not in (PEAK, REJOIN):
+                ends = [
+                    _test_value(kind, mu_b[j], float(x_min_b[j]), float(t[j, 2])) for j in (a, b)
+                ]
+                value = float(sp.test_value[i])
+                scale = max(abs(e) for e in ends)
+                if np.isfinite(scale) and not abs(value) <= RELATIVE_TOL * scale:
+                    reasons.append(
+                        f"its test function is {value:.2e} at the point, {ends[0]:.2e} and"
+                        f" {ends[1]:.2e} at the bracket ends: it jumps, it does not cross zero"
+                    )
+        else:
+            reasons.append("no bracket on the branch")
+        condition = condition_value(kind, mu_c, x_min)
+        if np.isfinite(condition) or kind in (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT):
+            if not condition <= CONDITION_TOL:
+                reasons.append(_contradiction(kind, mu_c, x_min))
+        condition_failed = any("test function" in r or "multiplier" in r for r in reasons)
+        induced = grazing and condition_failed and kind in (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
+        if induced:
+            reasons.append("a grazing lies in its bracket: a transition induced by the grazing")
+        out["certified"].append(not reasons)
+        out["reason"].append("; ".join(reasons) if reasons else None)
+        out["grazing_induced"].append(induced)
+        out["near_grazing"].append(min(abs(x_min - 1.0), abs(x_min + 1.0)) < NEAR_GRAZING)
+        out["condition"].append(condition)
+        out["bracket_position"].append(position)
+    return Certificates(
+        certified=np.asarray(out["certified"], dtype=bool),
+        reason=tuple(out["reason"]),
+        grazing_induced=np.asarray(out["grazing_induced"], dtype=bool),
+        near_grazing=np.asarray(out["near_grazing"], dtype=bool),
+        residual=np.asarray(out["residual"], dtype=float),
+        condition=np.asarray(out["condition"], dtype=float),
+        bracket_position=np.asarray(out["bracket_position"], dtype=float),
+    )
+
+
+def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
+    shown = ", ".join(f"{m.real:.4g}" + (f"{m.imag:+.4g}i" if m.imag else "") for m in mu)
+    wanted = {
+        FOLD: "a real multiplier at +1",
+        BRANCH_POINT: "a real multiplier at +1",
+        PERIOD_DOUBLING: "a real multiplier at -1",
+        NEIMARK_SACKER: "a complex pair on the unit circle",
+        GRAZING_LOSS: "x_min at +1",
+        GRAZING_BACK: "x_min at -1",
+    }[kind]
+    if kind in (GRAZING_LOSS, GRAZING_BACK):
+        return f"x_min = {x_min:.6g}, not {wanted[-2:]}"
+    return f"its multipliers ({shown}) contradict a {KIND_NAMES[kind]}: no {wanted[2:]}"
+
+
+def unique(special: SpecialPoints) -> np.ndarray:
+    """A mask over the special-point rows: False for a repeat of an earlier row (the same
+    kind at the same orbit, to 1e-12)."""
+    k = int(special.n)
+    kind, u = np.asarray(special.kind), np.asarray(special.u)
+    keep = np.arange(kind.shape[0]) < k
+    for i in range(k):
+        for j in range(i):
+            if keep[j] and kind[i] == kind[j] and np.max(np.abs(u[i] - u[j])) <= 1e-12:
+                keep[i] = False
+                break
+    return keep

@@ -1,0 +1,125 @@
+"""A second look at special points that fail their certificate: the bracket re-continued.
+
+A point whose certificate fails (off its bracket, a test function that did not reach zero,
+multipliers that contradict its type) is looked at again: the branch is re-continued from
+the bracket's left point with steps of a sixteenth of the bracket, by the same compiled
+loop (only step sizes change, which are traced values: nothing recompiles), and the special
+points of the same kind that this finer run refines inside the bracket replace it if they
+pass their own certificates. Otherwise the original point stays, uncertified, and its
+reason says what the finer run found.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._bifurcation import KIND_NAMES, REJOIN, SpecialPoints
+from ._branch import Branch
+from ._certificate import Certificates, certify
+from ._settings import Continuation, set_parameter
+
+SUBSTEPS = 16  # steps per bracket in the re-continuation
+MAX_EVALUATIONS = 600  # per re-continued bracket
+_CHUNK = 64
+
+
+def _rerun(branch: Branch, index: int, cont: Continuation, compiled) -> Branch | None:
+    """The branch re-continued with fine steps from point index − 1 past point index."""
+    a, b = index - 1, index
+    u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+    chord = u[b] - u[a]
+    length = float(np.linalg.norm(chord))
+    if not length > 0:
+        return None
+    ds = length / SUBSTEPS
+    fine = dataclasses.replace(
+        cont,
+        ds=jnp.asarray(ds),
+        ds_max=jnp.asarray(ds),
+        ds_min=jnp.asarray(min(float(cont.ds_min), ds * 1e-3)),
+    )
+    model = set_parameter(branch.model, branch.parameter, u[a, 2])
+    tangent0 = jax.device_put(t[a])
+    state = compiled.compiled_init(
+        model, jnp.asarray(u[a, :2]), branch.n_periods, fine, jnp.asarray(1.0), tangent0
+    )
+    state = compiled.normalised(state)
+    goal = float(t[a] @ chord) + 0.25 * length
+    used = 0
+    while not bool(state.done) and used < MAX_EVALUATIONS:
+        state = compiled.compiled_advance(state, fine, jax.device_put(np.int64(_CHUNK)))
+        used += _CHUNK
+        n = int(state.branch.n)
+        if n >= 2 and float(t[a] @ (np.asarray(state.branch.u[n - 1]) - u[a])) > goal:
+            break
+    return state.branch
+
+
+def _rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) -> SpecialPoints:
+    """A SpecialPoints (padded as `sp`) of the given rows: (source, its row, index to give)."""
+    rows = rows[: sp.kind.shape[0]]
+    leaves, treedef = jax.tree.flatten(sp)
+    sources = {id(source): jax.tree.leaves(source) for source, _, _ in rows}
+    out = []
+    for p, leaf in enumerate(leaves):
+        column = np.asarray(leaf).copy()
+        if column.ndim == 0:  # n
+            column = np.asarray(len(rows), dtype=column.dtype)
+        else:
+            for k, (source, row, _) in enumerate(rows):
+                column[k] = np.asarray(sources[id(source)][p])[row]
+        out.append(column)
+    result = jax.tree.unflatten(treedef, out)
+    index, kind = np.asarray(result.index).copy(), np.asarray(result.kind).copy()
+    index[: len(rows)] = [at for _, _, at in rows]
+    kind[len(rows) :] = -1
+    result = dataclasses.replace(result, index=index, kind=kind)
+    return jax.tree.map(jax.device_put, result)
+
+
+def recertify(
+    branch: Branch, special: SpecialPoints, cont: Continuation, compiled
+) -> tuple[SpecialPoints, Certificates]:
+    """The special points with every uncertified one re-examined by a finer run of its
+    bracket, and their certificates. `compiled` is the module of compiled entry points."""
+    certificates = certify(branch, special)
+    k = int(special.n)
+    if certificates.certified[:k].all():
+        return special, certificates
+    rows, notes = [], {}
+    for i in range(k):
+        kind, index = int(special.kind[i]), int(special.index[i])
+        retry = not certificates.certified[i] and kind != REJOIN and 1 <= index < int(branch.n)
+        if not retry or certificates.grazing_induced[i]:
+            rows.append((special, i, index))
+            continue
+        fine = _rerun(branch, index, cont, compiled)
+        found = []
+        if fine is not None:
+            fine_sp = fine.special
+            fine_cert = certify(fine, fine_sp)
+            u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+            span = float(t[index - 1] @ (u[index] - u[index - 1]))
+            for j in range(int(fine_sp.n)):
+                eta = float(t[index - 1] @ (np.asarray(fine_sp.u[j]) - u[index - 1]))
+                inside = -1e-9 <= eta <= span + 1e-9
+                if int(fine_sp.kind[j]) == kind and fine_cert.certified[j] and inside:
+                    found.append(j)
+        if found:
+            rows += [(fine.special, j, index) for j in found]
+        else:
+            rows.append((special, i, index))
+            notes[len(rows) - 1] = (
+                f"re-continued with {SUBSTEPS} steps per bracket: no certified"
+                f" {KIND_NAMES[kind]} found in the bracket"
+            )
+    special = _rows(special, rows)
+    certificates = certify(branch, special)
+    reasons = list(certificates.reason)
+    for row, note in notes.items():
+        reasons[row] = f"{reasons[row]}; {note}" if reasons[row] else note
+    return special, dataclasses.replace(certificates, reason=tuple(reasons))

@@ -1,0 +1,158 @@
+"""Certificates of special points: the checks pass on refined points, fail (with a reason)
+on points that are not what their type says or not where their bracket is, and a failed
+point is re-examined by a finer run of its bracket.
+
+The curve: the reference set over ω̄ ∈ [0.9, 1.3] (one period doubling) with the settings of
+tests/response/test_frc.py, so the compiled loop is shared. The defective points are made
+from the true ones (relabelled, moved, repeated), so the truth of each case is known.
+"""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+import hypoid_jax as hj
+from hypoid_jax.continuation import _compiled
+from hypoid_jax.continuation._bifurcation import (
+    BRANCH_POINT,
+    FOLD,
+    GRAZING_LOSS,
+    PERIOD_DOUBLING,
+)
+from hypoid_jax.continuation._certificate import certify, unique
+from hypoid_jax.continuation._joining import select_special
+from hypoid_jax.continuation._retry import recertify
+
+SETTINGS = {"capacity": 64}
+
+
+@pytest.fixture(scope="module")
+def response():
+    return hj.frequency_response(
+        hj.reference_gear(), 0.9, 1.3, continuation=SETTINGS, progress=False, chunk=2
+    )
+
+
+def _edited(special, row: int, **columns):
+    """The special points with some columns of one row replaced."""
+    changes = {}
+    for name, value in columns.items():
+        a = np.asarray(getattr(special, name)).copy()
+        a[row] = value
+        changes[name] = jax.device_put(a)
+    return dataclasses.replace(special, **changes)
+
+
+def _row(special, kind) -> int:
+    rows = np.flatnonzero(np.asarray(special.kind)[: int(special.n)] == kind)
+    assert rows.size, f"the curve has no point of kind {kind}"
+    return int(rows[0])
+
+
+def test_refined_points_are_certified(response):
+    table = response.special_points_table()
+    assert {row["type"] for row in table} >= {"period_doubling"}
+    for row in table:
+        assert row["certified"] and row["reason"] is None, row
+        assert row["residual"] < 1e-7 and not row["grazing_induced"]
+    c = certify(response.branch, response.special)
+    pd = _row(response.special, PERIOD_DOUBLING)
+    # The period doubling's multiplier sits at −1 to far better than the tolerance.
+    assert c.condition[pd] < 1e-6
+    assert 0.0 <= c.bracket_position[pd] <= 1.0
+    assert response.all_certified
+
+
+def test_a_point_whose_multipliers_contradict_its_type_is_not_certified(response):
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    relabelled = _edited(sp, pd, kind=FOLD)  # a −1 multiplier, listed as a fold
+    c = certify(response.branch, relabelled)
+    assert not c.certified[pd]
+    assert "contradict a fold" in c.reason[pd]
+    assert all(c.certified[i] for i in range(int(sp.n)) if i != pd)
+
+
+def test_a_test_function_that_jumps_is_not_certified(response):
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    a, b = int(sp.index[pd]) - 1, int(sp.index[pd])
+    mu = np.asarray(response.branch.multipliers)
+    end_values = [float(np.real((1 + mu[j, 0]) * (1 + mu[j, 1]))) for j in (a, b)]
+    # The value a regula falsi would settle on at a jump: as large as at the bracket ends.
+    jumped = _edited(sp, pd, test_value=0.5 * max(end_values, key=abs))
+    c = certify(response.branch, jumped)
+    assert not c.certified[pd] and "jumps" in c.reason[pd]
+    assert not c.grazing_induced[pd]  # no grazing in this bracket
+
+
+def test_a_point_off_its_bracket_is_re_examined_and_replaced(response):
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    true = np.asarray(sp.u[pd])
+    moved = _edited(sp, pd, u=true + np.array([0.0, 0.0, 0.02]))
+    c = certify(response.branch, moved)
+    assert not c.certified[pd] and "off its bracket" in c.reason[pd]
+    fixed, c2 = recertify(response.branch, moved, response.continuation, _compiled)
+    assert int(fixed.n) == int(sp.n) and c2.certified.all()
+    # The finer run refines the same period doubling, independently of the first run.
+    np.testing.assert_allclose(np.asarray(fixed.u[pd]), true, atol=1e-7)
+    assert int(fixed.index[pd]) == int(sp.index[pd])
+
+
+def test_a_point_that_is_not_there_stays_uncertified(response):
+    # A branch point listed where nothing branches: an orbit of the branch (its own state
+    # and multipliers, all inside the unit circle) labelled as a multiplier through +1.
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    other = 1 if int(sp.index[pd]) != 1 else 2  # a bracket with no special point
+    b = response.branch
+    mu = np.asarray(b.multipliers[other])
+    lonely = _edited(
+        sp,
+        pd,
+        kind=BRANCH_POINT,
+        index=other,
+        u=np.asarray(b.u[other]),
+        multipliers=mu,
+        test_value=float(np.real((1 - mu[0]) * (1 - mu[1]))),
+    )
+    c = certify(b, lonely)
+    assert not c.certified[pd] and "contradict a branch_point" in c.reason[pd]
+    fixed, c = recertify(b, lonely, response.continuation, _compiled)
+    assert not c.certified[pd]
+    assert "no certified branch_point found" in c.reason[pd]
+
+
+def test_a_repeated_point_is_listed_once(response):
+    sp = response.special
+    k = int(sp.n)
+    doubled = jax.tree.map(
+        lambda a: a if np.ndim(a) == 0 else np.concatenate([a[:k], a[:1], a[k + 1 :]]), sp
+    )
+    doubled = dataclasses.replace(doubled, n=jax.device_put(np.asarray(k + 1)))
+    keep = unique(doubled)
+    assert keep[:k].all() and not keep[k]
+    once = select_special(doubled, keep)
+    assert int(once.n) == k
+    np.testing.assert_array_equal(np.asarray(once.u[:k]), np.asarray(sp.u[:k]))
+
+
+def test_a_jump_across_a_grazing_is_labelled_grazing_induced():
+    # The reference curve below ω̄ = 0.45 has a contact-loss grazing: its bracket has x_min
+    # on both sides of +1. A point there whose test function did not reach zero is a
+    # transition induced by the grazing, not a smooth bifurcation.
+    r = hj.frequency_response(
+        hj.reference_gear(), 0.42, 0.46, continuation=SETTINGS, progress=False, chunk=2
+    )
+    sp = r.special
+    g = _row(sp, GRAZING_LOSS)
+    a, b = int(sp.index[g]) - 1, int(sp.index[g])
+    mu = np.asarray(r.branch.multipliers)
+    end = max((float(np.real((1 + mu[j, 0]) * (1 + mu[j, 1]))) for j in (a, b)), key=abs)
+    fake = _edited(sp, g, kind=PERIOD_DOUBLING, test_value=end)
+    c = certify(r.branch, fake)
+    assert not c.certified[g] and c.grazing_induced[g] and c.near_grazing[g]
+    assert "induced by the grazing" in c.reason[g]
