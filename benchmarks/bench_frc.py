@@ -47,6 +47,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # small dense linalg: 1 thread is faster
 
@@ -143,7 +144,9 @@ def measure_both_ends(reps: int, s0) -> dict:
     default: the chunked loop (CHUNK evaluations per call) in two threads, the upper run
     started from the linear steady state at the top of the range. The first call includes
     compiling the chunk function; warm calls are timed like measure_jax's."""
-    try:
+    # (Which layout the imported package has: with an editable install of another checkout
+    # on the path, a failed import would be served from there, mixing two versions.)
+    if (Path(hj.__file__).parent / "continuation").is_dir():
         from hypoid_jax.continuation._both_ends import continue_from_both_ends
         from hypoid_jax.continuation._compiled import (
             compiled_advance,
@@ -151,7 +154,7 @@ def measure_both_ends(reps: int, s0) -> dict:
             linear_start,
             normalised,
         )
-    except ImportError:  # the flat layout before the wings (A/B runs against older commits)
+    else:  # the flat layout before the wings (A/B runs against older commits)
         from hypoid_jax._both_ends import continue_from_both_ends
         from hypoid_jax._frc import _advance as compiled_advance
         from hypoid_jax._frc import _init as compiled_init
@@ -195,10 +198,7 @@ def measure_both_ends(reps: int, s0) -> dict:
 def measure_scipy(s0, w_tol: float) -> dict:
     """The SciPy baseline doing the same job: the continuation, then every fold and stability
     change between its points refined to |Δω̄| ≤ w_tol (timed separately and together)."""
-    try:
-        from hypoid_jax import reference as ref
-    except ImportError:  # before the wings
-        from hypoid_jax import scipy_reference as ref
+    from hypoid_jax import scipy_reference as ref  # (the name both layouts have)
 
     m = hj.reference_gear().to_model(W_RANGE[0])
     p = ref.params(

@@ -44,6 +44,9 @@ KIND_NAMES = (
     "rejoin",
 )
 GRAZING_SURFACE = {GRAZING_LOSS: "contact_loss", GRAZING_BACK: "back_flank"}
+# The test functions whose every sign change must be seen and explained: the fold's ω̄-turn,
+# the multipliers' distances to ±1 and to the unit circle, the grazing distances.
+GUARDED = (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK)
 
 
 def test_functions(

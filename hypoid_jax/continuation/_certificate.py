@@ -22,9 +22,11 @@ point is checked here, on the host, from what the loop stored:
   and the test function at the point is near zero relative to its values at the bracket
   ends (a jump across the bracket leaves it at the size of those values).
 
-A point that fails only its condition while a grazing lies in its bracket (x_min on the two
-sides of ±1 at the bracket ends) is a transition induced by the grazing: its test function
-changes sign across the grazing, not through zero. It is reported as such.
+A point that fails its condition while a grazing lies in its bracket (x_min on the two sides
+of ±1 at the bracket ends) is a transition induced by the grazing: its test function changes
+sign across the grazing, not through zero (the multipliers jump there). If it sits on the
+refined grazing (to AT_GRAZING) it is certified as that, `grazing_induced`, at the grazing's
+location; if not, it is not certified.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ RESIDUAL_TOL = 1e-7  # max |G|: Newton stops at an update of ~1e-9 (solve tight,
 CONDITION_TOL = 1e-3  # a multiplier's distance to ±1 (or to the unit circle), x_min to ±1
 RELATIVE_TOL = 1e-3  # |ψ(point)| against max |ψ| at the bracket ends
 NEAR_GRAZING = 1e-3  # |x_min ∓ 1| below this: the orbit nearly touches a contact surface
+AT_GRAZING = 1e-6  # a transition this close (in λ, or x_min to ±1) to a grazing sits on it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,7 +64,8 @@ class Certificates:
     Attributes:
         certified: every check passed.
         reason: why not (None where certified).
-        grazing_induced: the test function changes sign across a grazing, not through zero.
+        grazing_induced: the test function changes sign across a grazing, not through zero
+            (certified when the point sits on the grazing: a transition induced by it).
         near_grazing: the orbit passes within NEAR_GRAZING of a contact surface.
         residual: max |G| at the point.
         condition: the defining condition's value (distance of the multiplier to ±1, of the
@@ -99,7 +103,7 @@ def condition_value(kind: int, mu: np.ndarray, x_min: float) -> float:
     return np.nan
 
 
-def _test_value(kind: int, mu: np.ndarray, x_min: float, t_lam: float) -> float:
+def test_value(kind: int, mu: np.ndarray, x_min: float, t_lam: float) -> float:
     """The test function of `kind` from stored point data (as `test_functions` has it)."""
     if kind == FOLD:
         return t_lam
@@ -107,13 +111,25 @@ def _test_value(kind: int, mu: np.ndarray, x_min: float, t_lam: float) -> float:
         return float(np.real((1 + mu[0]) * (1 + mu[1])))
     if kind == BRANCH_POINT:
         return float(np.real((1 - mu[0]) * (1 - mu[1])))
-    if kind == NEIMARK_SACKER:
-        return float(np.abs(mu[0] * mu[1]) - 1.0)
+    if kind == NEIMARK_SACKER:  # (defined while the pair is complex)
+        return float(np.abs(mu[0] * mu[1]) - 1.0) if not _real(mu).all() else np.nan
     if kind == GRAZING_LOSS:
         return x_min - 1.0
     if kind == GRAZING_BACK:
         return x_min + 1.0
     return np.nan
+
+
+def _at_grazing(sp: SpecialPoints, i: int, x_min: float) -> bool:
+    """Whether special point i sits on a refined grazing of the same bracket (or its orbit
+    touches a contact surface itself)."""
+    if min(abs(x_min - 1.0), abs(x_min + 1.0)) <= AT_GRAZING:
+        return True
+    kinds, index = np.asarray(sp.kind), np.asarray(sp.index)
+    lam = np.asarray(sp.u)[:, 2]
+    k = int(sp.n)
+    same = (index[:k] == index[i]) & np.isin(kinds[:k], (GRAZING_LOSS, GRAZING_BACK))
+    return bool(np.any(np.abs(lam[:k][same] - lam[i]) <= AT_GRAZING))
 
 
 def _grazing_between(x_a: float, x_b: float) -> bool:
@@ -151,7 +167,7 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
             grazing = _grazing_between(float(x_min_b[a]), float(x_min_b[b]))
             if kind not in (PEAK, REJOIN):
                 ends = [
-                    _test_value(kind, mu_b[j], float(x_min_b[j]), float(t[j, 2])) for j in (a, b)
+                    test_value(kind, mu_b[j], float(x_min_b[j]), float(t[j, 2])) for j in (a, b)
                 ]
                 value = float(sp.test_value[i])
                 scale = max(abs(e) for e in ends)
@@ -168,8 +184,12 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
                 reasons.append(_contradiction(kind, mu_c, x_min))
         condition_failed = any("test function" in r or "multiplier" in r for r in reasons)
         induced = grazing and condition_failed and kind in (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
-        if induced:
-            reasons.append("a grazing lies in its bracket: a transition induced by the grazing")
+        if induced and _at_grazing(sp, i, x_min):
+            # The transition sits on the grazing itself: its location is the grazing's, and
+            # that is what it is certified as (the checks of a smooth point do not apply).
+            reasons = [r for r in reasons if r.startswith("shooting residual") or "off" in r]
+        elif induced:
+            reasons.append("a grazing lies in its bracket, but not at the point")
         out["certified"].append(not reasons)
         out["reason"].append("; ".join(reasons) if reasons else None)
         out["grazing_induced"].append(induced)

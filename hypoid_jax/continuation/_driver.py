@@ -25,7 +25,7 @@ from ._certificate import Certificates, unique
 from ._checkpoint import fingerprint, load, save
 from ._joining import select_special
 from ._progress import Progress
-from ._retry import recertify
+from ._retry import fill_gaps, recertify
 from ._settings import Continuation, set_parameter
 
 DEFAULT_CHUNK = 16
@@ -105,5 +105,6 @@ def run_continuation(
         bar.close()
     special = _compiled.compiled_special_points(branch, cont)
     special = select_special(special, unique(special))
+    special, _ = fill_gaps(branch, special, cont, _compiled)
     special, certificates = recertify(branch, special, cont, _compiled)
     return branch, special, certificates

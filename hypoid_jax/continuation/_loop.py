@@ -33,12 +33,8 @@ from ..engine import RESULTS, Measures, floquet_multipliers
 from ..model import Model
 from ._bifurcation import (
     BRANCH_POINT,
-    FOLD,
-    GRAZING_BACK,
-    GRAZING_LOSS,
+    GUARDED,
     N_KINDS,
-    NEIMARK_SACKER,
-    PERIOD_DOUBLING,
     REJOIN,
     Illinois,
     SpecialPoints,
@@ -179,11 +175,7 @@ def predict(base: _Point, eta, first: Float[Array, "2 3"], second: Float[Array, 
     return jnp.where(usable, hermite, base.u + eta * base.tangent)
 
 
-# The test functions that guard the step (a sign change and back within one step would go
-# unseen): the fold, the multipliers' distances to ±1 and to the unit circle, the grazings.
-_GUARDED = np.array(
-    [FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK]
-)
+_GUARDED = np.array(GUARDED)  # the test functions that guard the step
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 
 
@@ -349,7 +341,12 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     max_angle = 0.5 * jnp.arccos(cont.min_turn)
     grow = jnp.where(turn_angle * grow > max_angle, jnp.minimum(grow, 1.0), grow)
     grow = jnp.where(turn_angle > max_angle, jnp.minimum(grow, 0.7), grow)
-    ds_next = jnp.minimum(state.ds * grow, _guarded_step(base, point))
+    ds_next = state.ds * grow
+    # The guard as a power-of-two factor too: a continuous limit would carry rounding into
+    # the step sizes (and a batch would no longer reproduce one-by-one runs).
+    guard = _guarded_step(base, point)
+    halvings = jnp.ceil(jnp.log2(jnp.maximum(ds_next / guard, 1.0)))
+    ds_next = ds_next * 0.5 ** jnp.where(jnp.isfinite(halvings), halvings, 0.0)
     ds_accept = jnp.where(first, state.ds, jnp.clip(ds_next, cont.ds_min, cont.ds_max))
     start_refine = accept & jnp.any(flags)
 

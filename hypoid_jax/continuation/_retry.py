@@ -1,4 +1,10 @@
-"""A second look at special points that fail their certificate: the bracket re-continued.
+"""A second look where a branch may hide something: brackets re-continued with fine steps.
+
+Two cases. A point whose certificate fails is looked at again (below). And a pair of
+consecutive branch points between which a test function changes sign with no special point
+of that kind refined there (as can happen where two runs from the two ends of the range were
+joined: the junction's segment was a step of neither run) is re-continued the same way, and
+what the finer run refines there is added.
 
 A point whose certificate fails (off its bracket, a test function that did not reach zero,
 multipliers that contradict its type) is looked at again: the branch is re-continued from
@@ -17,9 +23,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bifurcation import KIND_NAMES, REJOIN, SpecialPoints
+from ._bifurcation import BRANCH_POINT, FOLD, GUARDED, KIND_NAMES, REJOIN, SpecialPoints
 from ._branch import Branch
-from ._certificate import Certificates, certify
+from ._certificate import Certificates, certify, test_value
 from ._settings import Continuation, set_parameter
 
 SUBSTEPS = 16  # steps per bracket in the re-continuation
@@ -81,6 +87,24 @@ def _rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) -> Spec
     return jax.tree.map(jax.device_put, result)
 
 
+def _refined_in_bracket(branch: Branch, index: int, kind: int, cont, compiled) -> list:
+    """(source, row) of the certified special points of `kind` that a finer run refines
+    inside the bracket [index − 1, index] of the branch."""
+    fine = _rerun(branch, index, cont, compiled)
+    if fine is None:
+        return []
+    fine_cert = certify(fine, fine.special)
+    u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+    span = float(t[index - 1] @ (u[index] - u[index - 1]))
+    found = []
+    for j in range(int(fine.special.n)):
+        eta = float(t[index - 1] @ (np.asarray(fine.special.u[j]) - u[index - 1]))
+        inside = -1e-9 <= eta <= span + 1e-9
+        if int(fine.special.kind[j]) == kind and fine_cert.certified[j] and inside:
+            found.append((fine.special, j))
+    return found
+
+
 def recertify(
     branch: Branch, special: SpecialPoints, cont: Continuation, compiled
 ) -> tuple[SpecialPoints, Certificates]:
@@ -97,20 +121,9 @@ def recertify(
         if not retry or certificates.grazing_induced[i]:
             rows.append((special, i, index))
             continue
-        fine = _rerun(branch, index, cont, compiled)
-        found = []
-        if fine is not None:
-            fine_sp = fine.special
-            fine_cert = certify(fine, fine_sp)
-            u, t = np.asarray(branch.u), np.asarray(branch.tangent)
-            span = float(t[index - 1] @ (u[index] - u[index - 1]))
-            for j in range(int(fine_sp.n)):
-                eta = float(t[index - 1] @ (np.asarray(fine_sp.u[j]) - u[index - 1]))
-                inside = -1e-9 <= eta <= span + 1e-9
-                if int(fine_sp.kind[j]) == kind and fine_cert.certified[j] and inside:
-                    found.append(j)
+        found = _refined_in_bracket(branch, index, kind, cont, compiled)
         if found:
-            rows += [(fine.special, j, index) for j in found]
+            rows += [(source, j, index) for source, j in found]
         else:
             rows.append((special, i, index))
             notes[len(rows) - 1] = (
@@ -123,3 +136,47 @@ def recertify(
     for row, note in notes.items():
         reasons[row] = f"{reasons[row]}; {note}" if reasons[row] else note
     return special, dataclasses.replace(certificates, reason=tuple(reasons))
+
+
+def unexplained_crossings(branch: Branch, special: SpecialPoints) -> list[tuple[int, int]]:
+    """(index, kind) of every bracket [index − 1, index] of the branch across which a
+    guarded test function changes sign with no special point of that kind listed there."""
+    n = int(branch.n)
+    mu, x_min = np.asarray(branch.multipliers), np.asarray(branch.measures.x_min)
+    t_lam = np.asarray(branch.tangent)[:, 2]
+    k = int(special.n)
+    index, kinds = np.asarray(special.index)[:k], np.asarray(special.kind)[:k]
+    listed = {(int(i), int(kind)) for i, kind in zip(index, kinds, strict=True)}
+    values = np.array(
+        [
+            [test_value(g, mu[j], float(x_min[j]), float(t_lam[j])) for g in GUARDED]
+            for j in range(n)
+        ]
+    )
+    found = []
+    for j in range(1, n):
+        change = np.sign(values[j - 1]) * np.sign(values[j]) < 0
+        fold = change[GUARDED.index(FOLD)]
+        for c, kind in zip(change, GUARDED, strict=True):
+            # (a multiplier through +1 at a fold is the fold itself, as the loop has it)
+            if c and (j, kind) not in listed and not (kind == BRANCH_POINT and fold):
+                found.append((j, kind))
+    return found
+
+
+def fill_gaps(branch: Branch, special: SpecialPoints, cont: Continuation, compiled):
+    """The special points with those of every unexplained crossing added (found by a finer
+    run of its bracket), in branch order; (special points, crossings still unexplained)."""
+    gaps = unexplained_crossings(branch, special)
+    if not gaps:
+        return special, []
+    k = int(special.n)
+    rows = [(special, i, int(special.index[i])) for i in range(k)]
+    left = []
+    for index, kind in gaps:
+        found = _refined_in_bracket(branch, index, kind, cont, compiled)
+        rows += [(source, j, index) for source, j in found]
+        if not found:
+            left.append((index, kind))
+    rows.sort(key=lambda row: row[2])
+    return _rows(special, rows), left

@@ -21,11 +21,18 @@ from jax import export
 _PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "lineax")
 
 
+def package_sources() -> list[Path]:
+    """Every module of the package: the wings above this one define what is exported (the
+    continuation loop), so a change anywhere must give new keys."""
+    return sorted(Path(__file__).resolve().parents[1].rglob("*.py"))
+
+
 @functools.cache
 def _source_fingerprint() -> str:
+    package = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        digest.update(path.name.encode())
+    for path in package_sources():
+        digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
     for name in _PACKAGES:
         digest.update(f"{name}={importlib.metadata.version(name)}".encode())

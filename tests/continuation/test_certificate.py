@@ -9,6 +9,7 @@ from the true ones (relabelled, moved, repeated), so the truth of each case is k
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from hypoid_jax.continuation._bifurcation import (
 )
 from hypoid_jax.continuation._certificate import certify, unique
 from hypoid_jax.continuation._joining import select_special
-from hypoid_jax.continuation._retry import recertify
+from hypoid_jax.continuation._retry import fill_gaps, recertify, unexplained_crossings
 
 SETTINGS = {"capacity": 64}
 
@@ -154,5 +155,30 @@ def test_a_jump_across_a_grazing_is_labelled_grazing_induced():
     end = max((float(np.real((1 + mu[j, 0]) * (1 + mu[j, 1]))) for j in (a, b)), key=abs)
     fake = _edited(sp, g, kind=PERIOD_DOUBLING, test_value=end)
     c = certify(r.branch, fake)
-    assert not c.certified[g] and c.grazing_induced[g] and c.near_grazing[g]
-    assert "induced by the grazing" in c.reason[g]
+    # On the grazing itself: certified as a transition the grazing induces.
+    assert c.certified[g] and c.grazing_induced[g] and c.near_grazing[g]
+    assert c.reason[g] is None
+    # In the bracket of the grazing but away from it: not certified.
+    x_min = np.asarray(fake.measures.x_min).copy()
+    x_min[g] += 1e-4
+    away = eqx.tree_at(lambda t: t.measures.x_min, fake, jax.device_put(x_min))
+    c = certify(r.branch, away)
+    assert not c.certified[g] and c.grazing_induced[g]
+    assert "a grazing lies in its bracket, but not at the point" in c.reason[g]
+
+
+def test_a_lost_special_point_is_found_again(response):
+    # A period doubling dropped from the list (as one lost where two runs were joined
+    # would be): its multiplier's sign change between two branch points is unexplained,
+    # and a finer run of that bracket refines it again.
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    keep = np.arange(sp.kind.shape[0]) != pd
+    lost = select_special(sp, keep)
+    assert unexplained_crossings(response.branch, sp) == []
+    assert unexplained_crossings(response.branch, lost) == [(int(sp.index[pd]), PERIOD_DOUBLING)]
+    found, left = fill_gaps(response.branch, lost, response.continuation, _compiled)
+    assert left == [] and int(found.n) == int(sp.n)
+    rows = np.flatnonzero(np.asarray(found.kind)[: int(found.n)] == PERIOD_DOUBLING)
+    np.testing.assert_allclose(np.asarray(found.u[rows[0]]), np.asarray(sp.u[pd]), atol=1e-7)
+    assert certify(response.branch, found).certified.all()

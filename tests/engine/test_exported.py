@@ -80,3 +80,12 @@ def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
         for k, v in saved.items():
             jax.config.update(k, v)
     assert compiles == []
+
+
+def test_the_cache_key_covers_every_wing():
+    # The exported loop is defined in the continuation wing: a change there (or in any other
+    # module) must give new keys, never a stale module.
+    from hypoid_jax.engine._exported import package_sources
+
+    names = {p.relative_to(p.parents[1]).as_posix() for p in package_sources()}
+    assert {"continuation/_loop.py", "model/_params.py", "engine/_flow.py"} <= names
