@@ -21,6 +21,9 @@ set):
   with no reference point is *extra*; a matched pair more than 1e-6 apart in ω̄ is
   *misplaced*; two default points of one kind at the same orbit are *duplicated*; a
   default point that fails its certificate is *uncertified*;
+- the default curve from one end (both_ends=False) against the default from both ends: a
+  special point found by one and not the other is a *join difference* (the two-ended run
+  must lose nothing where its runs meet);
 - for every --sweep-every'th set, brute-force up- and down-sweeps (transients carried from
   one ω̄ to the next, 150 settling periods each, ω̄ steps of 0.01): every stable periodic
   attractor of the curve's period that they find should lie on a stable stretch of the
@@ -185,6 +188,9 @@ def main() -> int:
                 t0 = time.perf_counter()
                 fast = hj.frequency_response(model, *w, n_periods=period, progress=False)
                 fast_s += time.perf_counter() - t0
+                one_end = hj.frequency_response(
+                    model, *w, n_periods=period, progress=False, both_ends=False
+                )
                 t0 = time.perf_counter()
                 ref = hj.frequency_response(
                     model,
@@ -201,19 +207,23 @@ def main() -> int:
             print(f"set {i}: {row['error']}", flush=True)
             continue
         c = compare(points(fast), points(ref))
+        joined = compare(points(fast), points(one_end))
+        c["join"] = joined["missed"] + joined["extra"]
+        c["details"] += [f"join: {d}" for d in joined["details"] if not d.startswith("misplaced")]
         row.update(c, fast_ok=fast.ok, ref_ok=ref.ok, fast_points=fast.n_points)
         row["reference_points"] = sum(len(v) for v in points(ref).values())
         if args.sweep_every and i % args.sweep_every == 0:
             off, other, notes = off_branch_attractors(fast, model, w, period)
             row.update(off_branch=off, other_period=other)
             row["details"] = row["details"] + notes
-        for key in ("missed", "extra", "misplaced", "duplicated", "uncertified"):
+        for key in ("missed", "extra", "misplaced", "duplicated", "uncertified", "join"):
             totals[key] = totals.get(key, 0) + c[key]
         totals["worst"] = max(totals.get("worst", 0.0), c["worst"])
         for key in ("off_branch", "other_period"):
             totals[key] = totals.get(key, 0) + row.get(key, 0)
         rows.append(row)
-        flags = {k: c[k] for k in ("missed", "extra", "misplaced", "duplicated", "uncertified")}
+        keys = ("missed", "extra", "misplaced", "duplicated", "uncertified", "join")
+        flags = {k: c[k] for k in keys}
         print(f"set {i} (period {period}, ω̄ {w[0]:.3f}–{w[1]:.3f}): {flags}", flush=True)
         for d in row["details"]:
             print(f"    {d}", flush=True)
@@ -224,7 +234,8 @@ def main() -> int:
         f"{len(rows)} sets (seed {args.seed}), {compared} reference special points compared;"
         f" missed {totals.get('missed', 0)}, extra {totals.get('extra', 0)}, misplaced"
         f" (> {PLACED:g}) {totals.get('misplaced', 0)}, duplicated"
-        f" {totals.get('duplicated', 0)}, uncertified {totals.get('uncertified', 0)};"
+        f" {totals.get('duplicated', 0)}, uncertified {totals.get('uncertified', 0)}; join"
+        f" differences (both ends vs one end) {totals.get('join', 0)};"
         f" worst |Δω̄| of a matched point {totals.get('worst', 0.0):.1e}; off-branch"
         f" attractors {totals.get('off_branch', 0)} (other periods"
         f" {totals.get('other_period', 0)}); sets that failed to start"
@@ -235,17 +246,18 @@ def main() -> int:
     lines = ["# Validation campaign", "", f"`python benchmarks/validate.py --sets {args.sets}"
              f" --seed {args.seed} --sweep-every {args.sweep_every}`", "", summary, "",
              "| set | period | ω̄ window | points | missed | extra | misplaced | duplicated |"
-             " uncertified | off-branch | notes |", "|" + "---|" * 11]
+             " uncertified | join | off-branch | notes |", "|" + "---|" * 12]
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['set']} | {r['period']} | {r['w'][0]:.3f}–{r['w'][1]:.3f} |"
-                         f" | | | | | | | {r['error']} |")
+                         f" | | | | | | | | {r['error']} |")
             continue
         notes = "; ".join(r["details"][:4]) + (" ..." if len(r["details"]) > 4 else "")
         lines.append(
             f"| {r['set']} | {r['period']} | {r['w'][0]:.3f}–{r['w'][1]:.3f} |"
             f" {r['fast_points']} | {r['missed']} | {r['extra']} | {r['misplaced']} |"
-            f" {r['duplicated']} | {r['uncertified']} | {r.get('off_branch', '')} | {notes} |"
+            f" {r['duplicated']} | {r['uncertified']} | {r['join']} | {r.get('off_branch', '')} |"
+            f" {notes} |"
         )
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(summary)

@@ -58,7 +58,7 @@ def test_every_module_lives_in_a_wing():
     loose = [
         name
         for name, path in _modules()
-        if _wing(name) is None and name not in ("hypoid_jax", "hypoid_jax.reference")
+        if _wing(name) is None and name not in ("hypoid_jax", "hypoid_jax.scipy_reference")
     ]
     assert not loose, f"modules outside the wings: {loose}"
 

@@ -176,6 +176,7 @@ def predict(base: _Point, eta, first: Float[Array, "2 3"], second: Float[Array, 
 
 
 _GUARDED = np.array(GUARDED)  # the test functions that guard the step
+_GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not heading there
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 
 
@@ -186,7 +187,11 @@ def _guarded_step(base: _Point, point: _Point):
     eta = jnp.abs(base.tangent @ (point.u - base.u))
     psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
     slope = (psi_p - psi_b) / jnp.where(eta > 0, eta, 1.0)
+    # A function that sits at zero at both points (t_λ along a vertical branch, a neutral
+    # multiplier +1 along a family of orbits) heads nowhere: it is left unguarded.
+    moving = jnp.maximum(jnp.abs(psi_b), jnp.abs(psi_p)) > _GUARD_FLOOR
     heading = (psi_p * slope < 0) & jnp.isfinite(psi_b) & jnp.isfinite(psi_p) & (eta > 0)
+    heading = heading & moving
     reach = _GUARD_REACH * jnp.abs(psi_p) / jnp.where(heading, jnp.abs(slope), 1.0)
     return jnp.min(jnp.where(heading, reach, jnp.inf))
 

@@ -167,8 +167,12 @@ def test_hill_period_two_family_leaves_at_grazing_and_bends_left(hill):
         regime = np.asarray(child.branch.measures.regime[: child.n_points])
         lost = np.nonzero(regime == SINGLE_SIDED)[0]
         assert lost.size >= 2
-        # contact loss softens the mesh: past grazing the branch lies at lower ω̄
-        assert np.all(child.points()[lost, 2] < w_pd - 1e-3)
+        # contact loss softens the mesh: past grazing the branch lies at lower ω̄, and keeps
+        # bending that way (the first points past the grazing lie close to it: the step
+        # guard shortens the steps where the contact-loss distance leaves zero)
+        lam = child.points()[lost, 2]
+        assert np.all(lam < w_pd - 1e-6) and np.all(np.diff(lam) < 0)
+        assert lam[-1] < w_pd - 1e-3
 
 
 # -- the reference set: switching, dedupe, rejoin -------------------------------------------
