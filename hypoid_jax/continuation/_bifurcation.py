@@ -79,6 +79,9 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
     return change.at[REJOIN].set(change[REJOIN] & (psi_left[REJOIN] > 0) & period_doubled)
 
 
+BISECT_AFTER = 12  # Illinois iterations before the refinement falls back to bisection
+
+
 class Illinois(eqx.Module):
     """Bracket [a, b] in arclength with test values fa, fb; b is the latest iterate.
 
@@ -103,10 +106,12 @@ class Illinois(eqx.Module):
         return cls(z, fa, b, fb, lam_a, lam_b, jnp.asarray(False), inf, inf, jnp.zeros((), int))
 
     def trial(self) -> Float[Array, ""]:
-        """Next arclength to try: the regula-falsi point (bisection if degenerate)."""
+        """Next arclength to try: the regula-falsi point (bisection if degenerate, and
+        from the BISECT_AFTER-th iteration on: next to a grazing a test function can have
+        a square-root cusp, where regula falsi crawls; bisection halves the bracket)."""
         c = (self.a * self.fb - self.b * self.fa) / (self.fb - self.fa)
         lo, hi = jnp.minimum(self.a, self.b), jnp.maximum(self.a, self.b)
-        inside = jnp.isfinite(c) & (c > lo) & (c < hi)
+        inside = jnp.isfinite(c) & (c > lo) & (c < hi) & (self.iterations < BISECT_AFTER)
         return jnp.where(inside, c, 0.5 * (self.a + self.b))
 
     def update(self, c, fc, lam_c) -> "Illinois":

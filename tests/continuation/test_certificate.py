@@ -182,3 +182,41 @@ def test_a_lost_special_point_is_found_again(response):
     rows = np.flatnonzero(np.asarray(found.kind)[: int(found.n)] == PERIOD_DOUBLING)
     np.testing.assert_allclose(np.asarray(found.u[rows[0]]), np.asarray(sp.u[pd]), atol=1e-7)
     assert certify(response.branch, found).certified.all()
+
+
+# A parameter set of the validation campaign (benchmarks/validate.py, seed 2026, set 0):
+# its period doubling lies 2.3e-8 in ω̄ before a back-flank grazing, where the multiplier
+# moves with infinite slope (a square-root law). Regula falsi crawled in that bracket and
+# stopped 2e-6 past the grazing, uncertified; bisection after BISECT_AFTER iterations
+# refines it on the right side.
+NEXT_TO_GRAZING = dict(
+    zeta=0.08212151748512923,
+    Fm=0.8346004954567915,
+    stiffness=[
+        [0.05900588069863238, 4.9669726274026145],
+        [0.0944289382959536, 5.687186455494178],
+        [0.13452610557723355, 1.1143429690439821],
+    ],
+    ste=[
+        [0.9965379638934413, 1.874291564939523],
+        [0.48180727105587545, 5.77958901349461],
+        [0.158417349115399, 4.729555252609795],
+    ],
+)
+
+
+def test_a_period_doubling_next_to_a_grazing_is_refined_on_its_side():
+    from hypoid_jax import reference as ref
+
+    model = hj.Model.create(**NEXT_TO_GRAZING)
+    r = hj.frequency_response(model, 1.01, 1.03, progress=False)
+    rows = {row["type"]: row for row in r.special_points_table()}
+    pd, graze = rows["period_doubling"], rows["grazing"]
+    assert pd["certified"] and graze["certified"] and pd["near_grazing"]
+    assert 0 < graze["w"] - pd["w"] < 1e-7  # before the grazing, not past it
+    # The orbit there, by the independent SciPy code: a multiplier at −1.
+    k = _row(r.special, PERIOD_DOUBLING)
+    u = np.asarray(r.special.u[k])
+    phi = ref.monodromy(ref.params_of(model.with_w(u[2])), u[:2])
+    mu = np.linalg.eigvals(phi)
+    assert np.min(np.abs(mu + 1.0)) < 1e-4
