@@ -55,7 +55,8 @@ import numpy as np  # noqa: E402
 import hypoid_jax as hj  # noqa: E402
 
 KINDS = ("fold", "period_doubling", "grazing:contact_loss", "grazing:back_flank")
-REFERENCE = {"ds": 0.002, "ds_min": 1e-7, "ds_max": 0.015, "capacity": 4096}
+REFERENCE = {"ds": 0.002, "ds_min": 1e-7, "ds_max": 0.015, "capacity": 8192}
+COVERED = 0.02  # a default point this close (max-norm in u) to a reference point is covered
 REFERENCE_TOLS = {"refine_tol": 1e-11, "rtol": 1e-10, "atol": 1e-10}
 MATCH_W, MATCH_AMPLITUDE, PLACED = 1e-3, 1e-2, 1e-6
 
@@ -79,11 +80,18 @@ def draw(rng: np.random.Generator, i: int) -> dict:
     return {"set": i, "model": model, "w": (w_min, w_max), "period": 2 if i % 4 == 3 else 1}
 
 
-def points(response) -> dict[str, list[tuple[float, float, bool]]]:
-    """The compared special points by kind: (ω̄, amplitude, certified), inside the window."""
+def points(response, covered_by=None) -> dict[str, list[tuple[float, float, bool]]]:
+    """The compared special points by kind: (ω̄, amplitude, certified), inside the window
+    (and, with `covered_by`, a reference that stopped early, on the part it reached)."""
     lo, hi = response.bounds
     out = {k: [] for k in KINDS}
-    for row in response.special_points_table():
+    u = np.asarray(response.special.u)
+    path = None
+    if covered_by is not None and not covered_by.ok:
+        path = np.asarray(covered_by.branch.u)[: covered_by.n_points]
+    for i, row in enumerate(response.special_points_table()):
+        if path is not None and np.min(np.max(np.abs(path - u[i]), axis=1)) > COVERED:
+            continue
         kind = row["type"] + (f":{row['surface']}" if row["surface"] else "")
         if row["grazing_induced"]:  # a transition on a grazing: compared on its own
             kind = f"grazing_induced:{row['type']}"
@@ -206,11 +214,15 @@ def main() -> int:
             rows.append(row)
             print(f"set {i}: {row['error']}", flush=True)
             continue
-        c = compare(points(fast), points(ref))
+        c = compare(points(fast, covered_by=ref), points(ref))
         joined = compare(points(fast), points(one_end))
         c["join"] = joined["missed"] + joined["extra"]
         c["details"] += [f"join: {d}" for d in joined["details"] if not d.startswith("misplaced")]
         row.update(c, fast_ok=fast.ok, ref_ok=ref.ok, fast_points=fast.n_points)
+        if not ref.ok:
+            row["details"].append(
+                f"reference stopped at ω̄ {ref.reached:.4f} ({ref.result}): compared up to there"
+            )
         row["reference_points"] = sum(len(v) for v in points(ref).values())
         if args.sweep_every and i % args.sweep_every == 0:
             off, other, notes = off_branch_attractors(fast, model, w, period)

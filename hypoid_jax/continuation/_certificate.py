@@ -165,7 +165,9 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
             if not on_chord(u_c, u[a], u[b], t[a], t[b]):
                 reasons.append("the point lies off its bracket")
             grazing = _grazing_between(float(x_min_b[a]), float(x_min_b[b]))
-            if kind not in (PEAK, REJOIN):
+            # (At a branch point two branches cross and the corrector is singular: its
+            # refinement is only as good as the multiplier condition checked below.)
+            if kind not in (PEAK, REJOIN, BRANCH_POINT):
                 ends = [
                     test_value(kind, mu_b[j], float(x_min_b[j]), float(t[j, 2])) for j in (a, b)
                 ]
@@ -224,13 +226,17 @@ def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
 
 def unique(special: SpecialPoints) -> np.ndarray:
     """A mask over the special-point rows: False for a repeat of an earlier row (the same
-    kind at the same orbit, to 1e-12)."""
+    kind at the same orbit, to 1e-12), and for a fold at a branch point (to 1e-6): where two
+    branches cross, the tangent, and so its ω̄-component, is not defined."""
     k = int(special.n)
     kind, u = np.asarray(special.kind), np.asarray(special.u)
     keep = np.arange(kind.shape[0]) < k
     for i in range(k):
-        for j in range(i):
-            if keep[j] and kind[i] == kind[j] and np.max(np.abs(u[i] - u[j])) <= 1e-12:
+        for j in range(k):
+            d = np.max(np.abs(u[i] - u[j]))
+            repeat = j < i and keep[j] and kind[i] == kind[j] and d <= 1e-12
+            at_branch_point = kind[i] == FOLD and kind[j] == BRANCH_POINT and d <= 1e-6
+            if repeat or at_branch_point:
                 keep[i] = False
                 break
     return keep

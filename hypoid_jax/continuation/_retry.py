@@ -118,7 +118,7 @@ def recertify(
     for i in range(k):
         kind, index = int(special.kind[i]), int(special.index[i])
         retry = not certificates.certified[i] and kind != REJOIN and 1 <= index < int(branch.n)
-        if not retry or certificates.grazing_induced[i]:
+        if not retry:
             rows.append((special, i, index))
             continue
         found = _refined_in_bracket(branch, index, kind, cont, compiled)

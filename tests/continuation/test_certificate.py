@@ -220,3 +220,19 @@ def test_a_period_doubling_next_to_a_grazing_is_refined_on_its_side():
     phi = ref.monodromy(ref.params_of(model.with_w(u[2])), u[:2])
     mu = np.linalg.eigvals(phi)
     assert np.min(np.abs(mu + 1.0)) < 1e-4
+
+
+def test_a_fold_at_a_branch_point_is_not_listed(response):
+    # Where two branches cross, the tangent is not defined: a fold recorded at the same
+    # orbit as a branch point is an artefact of that, and is dropped.
+    sp = response.special
+    pd = _row(sp, PERIOD_DOUBLING)
+    k = int(sp.n)
+    pair = jax.tree.map(
+        lambda a: a if np.ndim(a) == 0 else np.concatenate([a[:k], a[pd : pd + 1], a[k + 1 :]]),
+        _edited(sp, pd, kind=BRANCH_POINT),
+    )
+    pair = dataclasses.replace(pair, n=jax.device_put(np.asarray(k + 1)))
+    pair = _edited(pair, k, kind=FOLD, u=np.asarray(sp.u[pd]) + 1e-8)
+    keep = unique(pair)
+    assert keep[:k].all() and not keep[k]
