@@ -78,7 +78,9 @@ class ContinuationState(eqx.Module):
     base: _Point  # last accepted point (left end of a bracket while refining)
     right: _Point  # accepted point whose bracket is being refined
     previous: Float[Array, "2 3"]  # [u, tangent] of the point before the base (NaN at first)
+    previous_psi: Float[Array, " K"]  # its test functions (NaN at first)
     ds: Float[Array, ""]  # continuation step
+    guarded: Float[Array, ""]  # the step allowed by the test functions (inf: any)
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " 3"]
     newton_k: Int[Array, ""]
@@ -178,22 +180,48 @@ def predict(base: _Point, eta, first: Float[Array, "2 3"], second: Float[Array, 
 _GUARDED = np.array(GUARDED)  # the test functions that guard the step
 _GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not heading there
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
+_GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
 
 
-def _guarded_step(base: _Point, point: _Point):
+def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
     """The longest next step from `point` that no guarded test function heading for zero
-    can cross zero and come back within: _GUARD_REACH times the distance at which the line
-    through its values at `base` and `point` reaches zero (inf if none is heading there)."""
-    eta = jnp.abs(base.tangent @ (point.u - base.u))
-    psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
-    slope = (psi_p - psi_b) / jnp.where(eta > 0, eta, 1.0)
+    can cross zero and come back within (inf if none is heading there).
+
+    Each function is predicted ahead from its values at `point`, `base` and the point
+    before (arclength by chords): by the line through the last two, the step may reach
+    _GUARD_REACH times its zero; by the parabola through the three, its first zero ahead
+    plus _GUARD_PAST of the step ds (so that a run of guarded steps crosses the zero rather
+    than creeping up to it), or its vertex ahead if that turns back short of zero (a dip:
+    a multiplier that reaches −1 and returns within a step, a period-doubling bubble).
+    """
+    h1 = jnp.linalg.norm(point.u - base.u)
+    h2 = jnp.linalg.norm(base.u - previous_u)
+    psi_0, psi_b, psi_p = previous_psi[_GUARDED], base.psi[_GUARDED], point.psi[_GUARDED]
+    slope = (psi_p - psi_b) / jnp.where(h1 > 0, h1, 1.0)
     # A function that sits at zero at both points (t_λ along a vertical branch, a neutral
     # multiplier +1 along a family of orbits) heads nowhere: it is left unguarded.
     moving = jnp.maximum(jnp.abs(psi_b), jnp.abs(psi_p)) > _GUARD_FLOOR
-    heading = (psi_p * slope < 0) & jnp.isfinite(psi_b) & jnp.isfinite(psi_p) & (eta > 0)
-    heading = heading & moving
-    reach = _GUARD_REACH * jnp.abs(psi_p) / jnp.where(heading, jnp.abs(slope), 1.0)
-    return jnp.min(jnp.where(heading, reach, jnp.inf))
+    finite = jnp.isfinite(psi_b) & jnp.isfinite(psi_p) & (h1 > 0)
+    heading = (psi_p * slope < 0) & finite & moving
+    linear = _GUARD_REACH * jnp.abs(psi_p) / jnp.where(heading, jnp.abs(slope), 1.0)
+    linear = jnp.where(heading, linear, jnp.inf)
+    # q(σ) = ψ_p + b σ + c σ² ahead of the point (σ > 0), by divided differences.
+    three = finite & jnp.isfinite(psi_0) & (h2 > 0) & moving
+    slope_0 = (psi_b - psi_0) / jnp.where(h2 > 0, h2, 1.0)
+    c = (slope - slope_0) / jnp.where(three, h1 + h2, 1.0)
+    b = slope + c * h1
+    disc = b * b - 4 * c * psi_p
+    sq = jnp.sqrt(jnp.maximum(disc, 0.0))
+    safe_c = jnp.where(c != 0, c, 1.0)
+    roots = jnp.stack([(-b - sq) / (2 * safe_c), (-b + sq) / (2 * safe_c)])
+    ahead = (roots > 0) & (disc >= 0) & (c != 0)
+    root = jnp.min(jnp.where(ahead, roots, jnp.inf), axis=0)
+    vertex = -b / (2 * safe_c)
+    deep = jnp.abs(psi_p - b * b / (4 * safe_c)) < 0.5 * jnp.abs(psi_p)  # dips halfway
+    turning = (c != 0) & (vertex > 0) & (disc < 0) & (psi_p * b < 0) & deep
+    quadratic = jnp.where(turning, vertex, root + _GUARD_PAST * ds)
+    quadratic = jnp.where(three, quadratic, jnp.inf)
+    return jnp.min(jnp.minimum(linear, quadratic))
 
 
 def _nodes(p: _Point) -> Float[Array, "2 3"]:
@@ -254,7 +282,9 @@ def init(
         base=placeholder,
         right=placeholder,
         previous=jnp.full((2, 3), jnp.nan),
+        previous_psi=jnp.full(N_KINDS, jnp.nan),
         ds=jnp.asarray(cont.ds, dtype=float),
+        guarded=jnp.asarray(jnp.inf),
         eta=jnp.zeros(()),
         u_iter=u0,
         newton_k=jnp.zeros((), int),
@@ -347,12 +377,15 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     grow = jnp.where(turn_angle * grow > max_angle, jnp.minimum(grow, 1.0), grow)
     grow = jnp.where(turn_angle > max_angle, jnp.minimum(grow, 0.7), grow)
     ds_next = state.ds * grow
-    # The guard as a power-of-two factor too: a continuous limit would carry rounding into
-    # the step sizes (and a batch would no longer reproduce one-by-one runs).
-    guard = _guarded_step(base, point)
-    halvings = jnp.ceil(jnp.log2(jnp.maximum(ds_next / guard, 1.0)))
-    ds_next = ds_next * 0.5 ** jnp.where(jnp.isfinite(halvings), halvings, 0.0)
     ds_accept = jnp.where(first, state.ds, jnp.clip(ds_next, cont.ds_min, cont.ds_max))
+    # The next step itself may be shorter than ds, where a test function heads for zero;
+    # ds keeps its own course, so the steps are long again once the guard lets go. The
+    # guard as a power-of-two factor too: a continuous limit would carry rounding into the
+    # step sizes (and a batch would no longer reproduce one-by-one runs).
+    guard = _guarded_step(state.previous[0], state.previous_psi, base, point, ds_accept)
+    halvings = jnp.ceil(jnp.log2(jnp.maximum(ds_accept / guard, 1.0)))
+    guarded = ds_accept * 0.5 ** jnp.where(jnp.isfinite(halvings), halvings, 0.0)
+    guarded = jnp.where(accept & ~first, jnp.maximum(guarded, cont.ds_min), state.guarded)
     start_refine = accept & jnp.any(flags)
 
     # -- refinement: an Illinois trial converged or failed ---------------------------------
@@ -396,10 +429,12 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
 
     mode = jnp.where(keep_refining, REFINE, jnp.where(move, CONTINUE, state.mode))
     base = _select(move, new_base, base)
-    eta = jnp.where(keep_refining, illinois.trial(), jnp.where(move | reject, ds, state.eta))
+    step_to = jnp.minimum(ds, guarded)
+    eta = jnp.where(keep_refining, illinois.trial(), jnp.where(move | reject, step_to, state.eta))
     restart = keep_refining | move | reject
     # (The first base is the start guess, not a branch point: nothing to extrapolate from.)
     previous = jnp.where(move, jnp.where(first, jnp.nan, _nodes(state.base)), state.previous)
+    previous_psi = jnp.where(move, jnp.where(first, jnp.nan, state.base.psi), state.previous_psi)
     # A refinement trial interpolates between the last converged trial and the bracket end
     # on the trial's other side; a continuation step extrapolates from base and previous.
     trial = _select(new_bracket, right, last_trial)
@@ -445,7 +480,9 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         base=base,
         right=right,
         previous=previous,
+        previous_psi=previous_psi,
         ds=ds,
+        guarded=guarded,
         eta=eta,
         u_iter=u_iter,
         newton_k=newton_k,
