@@ -139,8 +139,8 @@ def compare(fast: dict, ref: dict) -> dict:
 
 
 def off_branch_attractors(response, model, w, period: int) -> tuple[int, int, list[str]]:
-    """(stable period-N attractors of the sweeps not on the branch, attractors of other
-    periods, notes)."""
+    """(stretches of the sweeps' stable period-N attractors not on the branch, sweep ω̄ with
+    attractors of other periods, notes)."""
     ws = np.arange(w[0] + 0.005, w[1] - 0.005, 0.01)
     up, down = hj.response.sweep(
         model, ws, direction="both", n_transient=150, n_record=16, p_max=8
@@ -149,12 +149,12 @@ def off_branch_attractors(response, model, w, period: int) -> tuple[int, int, li
     lam, amp, stable = df["w"].to_numpy(), df["amplitude"].to_numpy(), df["stable"].to_numpy()
     off, other, notes = 0, 0, []
     for sw in (up, down):
+        previous_off = False  # a run of neighbouring off-branch ω̄ is one stretch
         for k, wk in enumerate(np.asarray(sw.ws)):
             p = int(sw.period[k])
-            if p == 0:
-                continue
             if p != period:
-                other += 1
+                other += p != 0
+                previous_off = False
                 continue
             a = float(sw.amplitude[k])
             found = False
@@ -167,9 +167,10 @@ def off_branch_attractors(response, model, w, period: int) -> tuple[int, int, li
                     if abs(a_branch - a) <= 5e-3 * (1 + a):
                         found = True
                         break
-            if not found:
+            if not found and not previous_off:
                 off += 1
-                notes.append(f"{sw.direction}-sweep attractor at {wk:.3f} (amplitude {a:.4f})")
+                notes.append(f"{sw.direction}-sweep attractor from {wk:.3f} (amplitude {a:.4f})")
+            previous_off = not found
     return off, other, notes
 
 

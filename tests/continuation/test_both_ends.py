@@ -70,8 +70,14 @@ def test_the_joined_curve_is_one_path_of_orbits(single, both):
         m = branch.model_at(i)
         y = period_map(m, jnp.asarray(u[i, :2]), 1, both.continuation.integrator).y
         assert np.max(np.abs(np.asarray(y) - u[i, :2])) < 1e-8
-    # Same number of points as one run to within the few steps around the junction.
-    assert abs(n - int(single.branch.n)) <= 3
+    # The same path as one run (up to W_MAX): the same length, to the chords' discretisation.
+    # (Point counts differ: each run guards its steps by the test functions' recent values.)
+    one = np.asarray(single.branch.u[: int(single.branch.n)])
+    k = int(np.argmax(one[:, 2] > W_MAX))
+    cut = one[k - 1] + (W_MAX - one[k - 1, 2]) / (one[k, 2] - one[k - 1, 2]) * (one[k] - one[k - 1])
+    one = np.vstack([one[:k], cut])
+    length_one = np.sum(np.linalg.norm(np.diff(one, axis=0), axis=1))
+    assert np.sum(steps) == pytest.approx(length_one, rel=0.02)
 
 
 def test_join_of_two_overlapping_cuts_restores_the_branch(single):

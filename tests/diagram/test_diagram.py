@@ -190,7 +190,9 @@ def test_one_child_per_pair_of_doublings_and_it_rejoins_the_partner(ref):
     # bracket's end, at most one step past it
     u_pd = np.asarray(p1.branch.special.u[child.rejoin_index])
     dist = np.linalg.norm(child.points() - u_pd, axis=1)
-    assert dist[-1] <= hj.Continuation().ds_max and dist[-1] < dist[-3] < dist[-5]
+    # (the step guard shortens the steps where the subharmonic's test function heads for
+    # zero, so the points before the last may lie closer than the bracket's end)
+    assert dist[-1] <= hj.Continuation().ds_max and dist[-3] < dist[-5]
     assert child.rejoin_distance == pytest.approx(dist[-1])
     # both doublings name the child in the table
     rows = [r for r in ref.special_points_table() if r["branch"] == "P1"]
