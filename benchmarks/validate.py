@@ -22,8 +22,9 @@ set):
   *misplaced*; two default points of one kind at the same orbit are *duplicated*; a
   default point that fails its certificate is *uncertified*;
 - the default curve from one end (both_ends=False) against the default from both ends: a
-  special point found by one and not the other is a *join difference* (the two-ended run
-  must lose nothing where its runs meet);
+  special point found by one and not the other (on the part both reached: a run that fills
+  its buffer stops early) is a *join difference* (the two-ended run must lose nothing
+  where its runs meet);
 - for every --sweep-every'th set, brute-force up- and down-sweeps (transients carried from
   one ω̄ to the next, 150 settling periods each, ω̄ steps of 0.01): every stable periodic
   attractor of the curve's period that they find should lie on a stable stretch of the
@@ -216,7 +217,7 @@ def main() -> int:
             print(f"set {i}: {row['error']}", flush=True)
             continue
         c = compare(points(fast, covered_by=ref), points(ref))
-        joined = compare(points(fast), points(one_end))
+        joined = compare(points(fast, covered_by=one_end), points(one_end, covered_by=fast))
         c["join"] = joined["missed"] + joined["extra"]
         c["details"] += [f"join: {d}" for d in joined["details"] if not d.startswith("misplaced")]
         row.update(c, fast_ok=fast.ok, ref_ok=ref.ok, fast_points=fast.n_points)

@@ -54,6 +54,7 @@ RESIDUAL_TOL = 1e-7  # max |G|: Newton stops at an update of ~1e-9 (solve tight,
 CONDITION_TOL = 1e-3  # a multiplier's distance to ±1 (or to the unit circle), x_min to ±1
 RELATIVE_TOL = 1e-3  # |ψ(point)| against max |ψ| at the bracket ends
 NEAR_GRAZING = 1e-3  # |x_min ∓ 1| below this: the orbit nearly touches a contact surface
+AT_BRANCH_POINT = 1e-4  # a fold this close (in λ, same bracket) to a branch point is it
 AT_GRAZING = 1e-6  # a transition this close (in λ, or x_min to ±1) to a grazing sits on it
 
 
@@ -226,16 +227,23 @@ def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
 
 def unique(special: SpecialPoints) -> np.ndarray:
     """A mask over the special-point rows: False for a repeat of an earlier row (the same
-    kind at the same orbit, to 1e-12), and for a fold at a branch point (to 1e-6): where two
-    branches cross, the tangent, and so its ω̄-component, is not defined."""
+    kind at the same orbit, to 1e-12), and for a fold at a branch point (in its bracket, to
+    AT_BRANCH_POINT in λ): where two branches cross, the tangent, and so its ω̄-component,
+    is not defined."""
     k = int(special.n)
-    kind, u = np.asarray(special.kind), np.asarray(special.u)
+    kind, u, index = np.asarray(special.kind), np.asarray(special.u), np.asarray(special.index)
     keep = np.arange(kind.shape[0]) < k
     for i in range(k):
         for j in range(k):
             d = np.max(np.abs(u[i] - u[j]))
             repeat = j < i and keep[j] and kind[i] == kind[j] and d <= 1e-12
-            at_branch_point = kind[i] == FOLD and kind[j] == BRANCH_POINT and d <= 1e-6
+            # (Each is refined only roughly there: the corrector is singular.)
+            at_branch_point = (
+                kind[i] == FOLD
+                and kind[j] == BRANCH_POINT
+                and index[i] == index[j]
+                and abs(u[i, 2] - u[j, 2]) <= AT_BRANCH_POINT
+            )
             if repeat or at_branch_point:
                 keep[i] = False
                 break
