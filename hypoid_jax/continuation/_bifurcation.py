@@ -76,9 +76,13 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
     change = change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
     # Amplitude maxima only (dA/dη from + to −), not minima.
     change = change.at[PEAK].set(change[PEAK] & (psi_left[PEAK] > 0))
-    return change.at[REJOIN].set(change[REJOIN] & (psi_left[REJOIN] > 0) & period_doubled)
+    # A rejoin only on a branch that has a subharmonic to lose: on a period-n orbit
+    # continued as period 2n it is zero, and its sign is noise.
+    real = psi_left[REJOIN] > REJOIN_FLOOR
+    return change.at[REJOIN].set(change[REJOIN] & real & period_doubled)
 
 
+REJOIN_FLOOR = 1e-10  # |c_left|² below this: no subharmonic (|c| < 1e-5), no rejoin
 BISECT_AFTER = 12  # Illinois iterations before the refinement falls back to bisection
 
 
