@@ -236,3 +236,39 @@ def test_a_fold_at_a_branch_point_is_not_listed(response):
     pair = _edited(pair, k, kind=FOLD, u=np.asarray(sp.u[pd]) + 1e-8)
     keep = unique(pair)
     assert keep[:k].all() and not keep[k]
+
+
+# Campaign set 74: a period-doubling bubble 0.009 wide in ω̄, between two stable stretches
+# whose multipliers come within 0.03 of −1. Steps as long as the bubble (guarded by the
+# line through two values alone, or not at all) stepped over it; the parabola through
+# three values finds both of its doublings.
+BUBBLE = dict(
+    zeta=0.07348741514430389,
+    Fm=0.34073941700317273,
+    stiffness=[[0.11037961561323209, 4.258444010818354], [0.035450165175014946, 4.391614610095907]],
+    ste=[
+        [1.472733374690757, 4.294818377557926],
+        [0.05808208869697473, 1.3928027195596284],
+        [0.2167554485954235, 0.15635378478775366],
+    ],
+)
+
+
+def test_a_narrow_period_doubling_bubble_is_not_stepped_over():
+    from hypoid_jax import reference as ref
+
+    model = hj.Model.create(**BUBBLE)
+    r = hj.frequency_response(model, 0.31, 0.35, progress=False)
+    table = r.special_points_table()
+    pds = [row for row in table if row["type"] == "period_doubling"]
+    assert len(pds) == 2 and all(row["certified"] for row in pds)
+    lo, hi = sorted(row["w"] for row in pds)
+    assert 0.005 < hi - lo < 0.02
+    # Inside the bubble the orbit is flip-unstable, by the independent SciPy monodromy.
+    u = np.asarray(r.branch.u[: r.n_points])
+    inside = np.flatnonzero((u[:, 2] > lo + 1e-4) & (u[:, 2] < hi - 1e-4))
+    assert inside.size
+    k = inside[inside.size // 2]
+    phi = ref.monodromy(ref.params_of(model.with_w(u[k, 2])), u[k, :2])
+    mu = np.linalg.eigvals(phi)
+    assert np.min(mu.real) < -1.0 and np.all(np.abs(mu.imag) < 1e-12)
