@@ -272,3 +272,33 @@ def test_a_narrow_period_doubling_bubble_is_not_stepped_over():
     phi = ref.monodromy(ref.params_of(model.with_w(u[k, 2])), u[k, :2])
     mu = np.linalg.eigvals(phi)
     assert np.min(mu.real) < -1.0 and np.all(np.abs(mu.imag) < 1e-12)
+
+
+# Campaign set 63, continued as period 2 from its period-1 orbit: the subharmonic of such an
+# orbit is zero, and the sign changes of its noise were taken for rejoins, which end a
+# period-2 run (the tree before this session stopped at a "rejoin" at 0.8525, missing a
+# fold and the doubling of the period-1 orbit that really ends the run).
+NOISE_REJOIN = dict(
+    zeta=0.12183637337470198,
+    Fm=0.1792995358694196,
+    stiffness=[[0.43662686476314033, 1.8891045217191114]],
+    ste=[
+        [1.0046604501564065, 5.678367645956851],
+        [0.3225203763048523, 3.5174816639659316],
+        [0.0303370657204434, 1.6152992676245514],
+    ],
+)
+
+
+def test_a_period_two_run_of_a_period_one_orbit_ends_at_its_doubling_not_at_noise():
+    from hypoid_jax import reference as ref
+
+    model = hj.Model.create(**NOISE_REJOIN)
+    r = hj.frequency_response(model, 0.764, 0.9, n_periods=2, progress=False)
+    kinds = [row["type"] for row in r.special_points_table()]
+    assert "rejoin" not in kinds and kinds.count("fold") == 2
+    assert kinds[-1] == "branch_point"
+    # It ends where the period-1 orbit doubles: a multiplier of one period at −1 (SciPy).
+    u = np.asarray(r.special.u[int(r.special.n) - 1])
+    mu = np.linalg.eigvals(ref.monodromy(ref.params_of(model.with_w(u[2])), u[:2], 1))
+    assert np.min(np.abs(mu + 1.0)) < 1e-3
