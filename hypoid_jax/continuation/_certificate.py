@@ -150,21 +150,23 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
         kind, index = int(sp.kind[i]), int(sp.index[i])
         u_c, mu_c = np.asarray(sp.u[i]), np.asarray(sp.multipliers[i])
         x_min = float(sp.measures.x_min[i])
-        reasons = []
+        # `placed`: checks of where the point is, which hold for every point; `smooth`:
+        # checks of a smooth special point, which a transition on a grazing does not meet.
+        placed, smooth, condition_failed = [], [], False
         if kind == REJOIN:
-            reasons.append("a rejoin is bracketed, not refined")
+            placed.append("a rejoin is bracketed, not refined")
         elif not bool(sp.converged[i]):
-            reasons.append("the refinement did not converge")
+            smooth.append("the refinement did not converge")
         residual = float(out["residual"][i])
         if not residual <= RESIDUAL_TOL:
-            reasons.append(f"shooting residual {residual:.1e} above {RESIDUAL_TOL:.0e}")
+            placed.append(f"shooting residual {residual:.1e} above {RESIDUAL_TOL:.0e}")
         position, grazing = np.nan, False
         if 1 <= index < n:
             a, b = index - 1, index
             chord = u[b] - u[a]
             position = float(t[a] @ (u_c - u[a]) / (t[a] @ chord)) if t[a] @ chord else np.nan
             if not on_chord(u_c, u[a], u[b], t[a], t[b]):
-                reasons.append("the point lies off its bracket")
+                placed.append("the point lies off its bracket")
             grazing = _grazing_between(float(x_min_b[a]), float(x_min_b[b]))
             # (At a branch point two branches cross and the corrector is singular: its
             # refinement is only as good as the multiplier condition checked below.)
@@ -175,24 +177,25 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
                 value = float(sp.test_value[i])
                 scale = max(abs(e) for e in ends)
                 if np.isfinite(scale) and not abs(value) <= RELATIVE_TOL * scale:
-                    reasons.append(
+                    condition_failed = True
+                    smooth.append(
                         f"its test function is {value:.2e} at the point, {ends[0]:.2e} and"
                         f" {ends[1]:.2e} at the bracket ends: it jumps, it does not cross zero"
                     )
         else:
-            reasons.append("no bracket on the branch")
+            placed.append("no bracket on the branch")
         condition = condition_value(kind, mu_c, x_min)
-        if np.isfinite(condition) or kind in (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT):
-            if not condition <= CONDITION_TOL:
-                reasons.append(_contradiction(kind, mu_c, x_min))
-        condition_failed = any("test function" in r or "multiplier" in r for r in reasons)
+        if kind not in (PEAK, REJOIN) and not condition <= CONDITION_TOL:
+            condition_failed = True
+            smooth.append(_contradiction(kind, mu_c, x_min))
         induced = grazing and condition_failed and kind in (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
         if induced and _at_grazing(sp, i, x_min):
             # The transition sits on the grazing itself: its location is the grazing's, and
             # that is what it is certified as (the checks of a smooth point do not apply).
-            reasons = [r for r in reasons if r.startswith("shooting residual") or "off" in r]
+            smooth = []
         elif induced:
-            reasons.append("a grazing lies in its bracket, but not at the point")
+            smooth.append("a grazing lies in its bracket, but not at the point")
+        reasons = placed + smooth
         out["certified"].append(not reasons)
         out["reason"].append("; ".join(reasons) if reasons else None)
         out["grazing_induced"].append(induced)
@@ -210,19 +213,19 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
     )
 
 
+_WANTED = {
+    FOLD: "real multiplier at +1",
+    BRANCH_POINT: "real multiplier at +1",
+    PERIOD_DOUBLING: "real multiplier at -1",
+    NEIMARK_SACKER: "complex pair on the unit circle",
+}
+
+
 def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
-    shown = ", ".join(f"{m.real:.4g}" + (f"{m.imag:+.4g}i" if m.imag else "") for m in mu)
-    wanted = {
-        FOLD: "a real multiplier at +1",
-        BRANCH_POINT: "a real multiplier at +1",
-        PERIOD_DOUBLING: "a real multiplier at -1",
-        NEIMARK_SACKER: "a complex pair on the unit circle",
-        GRAZING_LOSS: "x_min at +1",
-        GRAZING_BACK: "x_min at -1",
-    }[kind]
     if kind in (GRAZING_LOSS, GRAZING_BACK):
-        return f"x_min = {x_min:.6g}, not {wanted[-2:]}"
-    return f"its multipliers ({shown}) contradict a {KIND_NAMES[kind]}: no {wanted[2:]}"
+        return f"x_min = {x_min:.6g}, not {'+1' if kind == GRAZING_LOSS else '-1'}"
+    shown = ", ".join(f"{m.real:.4g}" + (f"{m.imag:+.4g}i" if m.imag else "") for m in mu)
+    return f"its multipliers ({shown}) contradict a {KIND_NAMES[kind]}: no {_WANTED[kind]}"
 
 
 def unique(special: SpecialPoints) -> np.ndarray:
