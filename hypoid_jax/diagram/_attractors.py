@@ -38,7 +38,7 @@ from ..continuation import (
 from ..engine import RESULTS, Integrator, Shooting, period_map, settle
 from ..model import Model
 from ..response import Sweep, detect_period
-from ._chaos import _positive
+from ._chaos import _is_int, _positive, step_grid
 
 MATCH_TOL = 1e-6  # max-norm distance of two shot orbits counted as the same orbit
 COARSE_TOL = 2.0  # a branch state farther than this (max-norm) is not shot from
@@ -59,6 +59,9 @@ class IsolaSearch:
         n_record: forcing periods recorded for the period test (≥ the largest period).
         tol: max-norm tolerance of the period test on the strobes.
         use_sweeps: also locate the attractors the up/down sweeps settled on.
+        cells: the cell-map search (:mod:`hypoid_jax.diagram._cell_map`) divides the same
+            box into cells × cells cells (0: no cell-map search) ...
+        cell_step: ... at every ω̄ of this spacing over the range (ws, when given, instead).
     """
 
     ws: Sequence[float] | None = None
@@ -70,9 +73,17 @@ class IsolaSearch:
     n_record: int = 32
     tol: float = 1e-6
     use_sweeps: bool = True
+    cells: int = 32
+    cell_step: float = 0.02
 
     def __post_init__(self):
-        _positive(self, ("x_span", "v_span", "tol"), ("n_w", "grid", "n_transient", "n_record"))
+        _positive(
+            self,
+            ("x_span", "v_span", "tol", "cell_step"),
+            ("n_w", "grid", "n_transient", "n_record"),
+        )
+        if not _is_int(self.cells) or self.cells < 0:
+            raise ValueError(f"cells must be an integer >= 0, got {self.cells!r}")
         if self.ws is not None:
             ws = np.asarray(self.ws, dtype=float).ravel()
             if not np.all(np.isfinite(ws) & (ws > 0)):
@@ -87,10 +98,20 @@ class IsolaSearch:
         h = (w_max - w_min) / self.n_w
         return w_min + h * (np.arange(self.n_w) + 0.5)
 
-    def initial_conditions(self, model: Model) -> np.ndarray:
+    def cell_frequencies(self, w_min: float, w_max: float) -> np.ndarray:
+        if self.ws is not None:
+            return self.frequencies(w_min, w_max)
+        return step_grid(w_min, w_max, self.cell_step)  # the sweeps' grid for that step
+
+    def box(self, model: Model) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((X low, X high), (X' low, X' high)) of the searched states."""
         x0 = 1.0 + float(model.Fm)
-        xs = np.linspace(x0 - self.x_span, x0 + self.x_span, self.grid)
-        vs = np.linspace(-self.v_span, self.v_span, self.grid)
+        return (x0 - self.x_span, x0 + self.x_span), (-self.v_span, self.v_span)
+
+    def initial_conditions(self, model: Model) -> np.ndarray:
+        (x_lo, x_hi), (v_lo, v_hi) = self.box(model)
+        xs = np.linspace(x_lo, x_hi, self.grid)
+        vs = np.linspace(v_lo, v_hi, self.grid)
         return np.stack(np.meshgrid(xs, vs, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
@@ -308,7 +329,8 @@ def place_attractors(
             keep = ("s", "stable", "multipliers", "branch", "distance")
             placed.append(dataclasses.replace(a, **{k: getattr(twin, k) for k in keep}))
             continue
-        a = shoot_attractor(model, a, shooting)
+        if a.s is None:  # cell-map attractors come shot
+            a = shoot_attractor(model, a, shooting)
         if a.s is None:
             placed.append(a)
             continue

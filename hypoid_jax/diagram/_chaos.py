@@ -54,8 +54,13 @@ class SweepSettings:
         _positive(self, ("step", "tol"), ("n_transient", "n_record"))
 
     def frequencies(self, w_min: float, w_max: float) -> np.ndarray:
-        n = max(2, int(round((w_max - w_min) / self.step)) + 1)
-        return np.round(np.linspace(w_min, w_max, n), 12)  # 0.58, not 0.5800000000000001
+        return step_grid(w_min, w_max, self.step)
+
+
+def step_grid(w_min: float, w_max: float, step: float) -> np.ndarray:
+    """Evenly spaced ω̄ from w_min to w_max, about `step` apart (at least the two ends)."""
+    n = max(2, int(round((w_max - w_min) / step)) + 1)
+    return np.round(np.linspace(w_min, w_max, n), 12)  # 0.58, not 0.5800000000000001
 
 
 @dataclasses.dataclass(frozen=True)

@@ -7,8 +7,9 @@ Steps (each timed):
    (:mod:`hypoid_jax.continuation._branch_switching`).
 3. sweeps: brute-force up- and down-sweeps by long transients, the Poincaré diagram
    (:mod:`hypoid_jax.diagram._chaos`).
-4. isolas: attractors from the sweeps and from a grid of initial conditions at selected ω̄,
-   located on the branches; those on none are continued both ways (isolas), and their own
+4. isolas: attractors from the sweeps, from a grid of initial conditions at selected ω̄ and
+   from a cell map of the stroboscopic map on a fine ω̄ grid, located on the branches;
+   those on none are continued both ways (isolas), and their own
    period doublings switched (:mod:`hypoid_jax.diagram._attractors`).
 5. chaos: the largest Lyapunov exponent of each sweep's attractor on the sweep grid, and
    the windows of chaotic motion.
@@ -40,6 +41,7 @@ from ..model import GearParameters, Model
 from ..response import frequency_response
 from ._attractors import Attractor, IsolaSearch, grid_attractors, locate, place_attractors
 from ._attractors import sweep_attractors as _sweep_attractors
+from ._cell_map import cell_attractors
 from ._chaos import ChaosScan, SweepSettings, chaos_windows, lyapunov_scan, poincare_sweeps
 from ._result import Diagram
 
@@ -142,6 +144,13 @@ def bifurcation_diagram(
             log(f"isolas: {isolas.grid**2} initial conditions at {ws.size} frequencies")
             for w in ws:
                 raw += grid_attractors(model, float(w), isolas, max_period, cont.integrator)
+            if isolas.cells:
+                ws = isolas.cell_frequencies(w_min, w_max)
+                log(f"isolas: a cell map of {isolas.cells}² cells at {ws.size} frequencies")
+                for w in ws:
+                    raw += cell_attractors(
+                        model, float(w), isolas, max_period, cont, shooting, known=raw
+                    )
         log(f"  locating {sum(a.periodic for a in raw)} periodic attractors on the branches")
         attractors, new = place_attractors(model, raw, branches, cont, shooting, taken, log)
         if new:

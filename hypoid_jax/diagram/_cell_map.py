@@ -1,0 +1,289 @@
+"""The cell-map search: the stable periodic orbits at one ω̄, however small their basins.
+
+A long transient finds an attractor only from inside its basin, and some basins are tiny:
+the reference set's period-5 isola holds 5 of 1024 initial states of the search box at
+ω̄ = 1.61, so a 4 × 4 grid of transients misses it at most frequencies. The cell map looks
+at the whole box at once (Hsu's simple cell mapping): the one-period map P is evaluated at
+the centre of each of n × n cells, each cell is sent to the cell that holds the image of
+its centre, and every cycle of length p ≤ p_max of that map of cells is a candidate
+period-p orbit. A stable orbit contracts its neighbourhood, so its cells close into a cycle
+(unless its cells are much larger than its basin, or it contracts so weakly that rounding
+to cell centres drifts it off). From a cell of each short cycle the true map is iterated
+for SETTLE periods (the cell centre is near the orbit, inside its basin, but often outside
+Newton's reach; where its centres lead elsewhere, more points in each cell of the cycle
+are settled, since a thin basin may hold some and not others), and where the transient has become
+periodic to a loose tolerance, Newton shooting from its end gives the orbit to full
+accuracy (a spurious cycle in a chaotic region gives a transient that is not periodic).
+Only converged, stable orbits are kept, at their smallest period. The cycle that the path
+from a state of an attractor already known at that ω̄ (from the sweeps or the transient
+grid) ends on is not followed up.
+
+Cost: n² one-period maps per ω̄ (about 25 ms for 32 × 32 on one CPU core: evaluated in
+small vmapped batches, since a batch runs as long as its slowest member) and one shot per
+short cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..continuation import Continuation, compiled_shoot, strobes
+from ..engine import RESULTS, Integrator, Shooting, period_map
+from ..model import Model
+from ..response import detect_period
+from ._attractors import Attractor, IsolaSearch, _record
+
+BATCH = 8  # cells per vmapped period map: larger batches wait for their slowest cell
+PERIOD_TOL = 1e-7  # a shot orbit returning to within this (× scale) after k periods has period k
+SETTLE = 20  # periods integrated from a cycle's cell before Newton starts there
+LOOSE_TOL = 2e-2  # ... and the period test on the strobes after them (Newton decides)
+NEAR_CELLS = 1.5  # a cycle of cells this close (in cells) to a known orbit is that orbit
+SUB = 3  # each cell of a short cycle is settled from SUB × SUB points inside it
+
+
+def cell_centres(x_range, v_range, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres (n², 2), x edges, v edges) of an n × n grid of cells over the box."""
+    xs = np.linspace(*x_range, n + 1)
+    vs = np.linspace(*v_range, n + 1)
+    xc, vc = 0.5 * (xs[1:] + xs[:-1]), 0.5 * (vs[1:] + vs[:-1])
+    centres = np.stack(np.meshgrid(xc, vc, indexing="ij"), axis=-1).reshape(-1, 2)
+    return centres, xs, vs
+
+
+@eqx.filter_jit
+def _images(model: Model, centres, integrator: Integrator):
+    """y(T) from each cell centre, NaN where the integration failed."""
+
+    def one(y):
+        flow = period_map(model, y, 1, integrator)
+        return jnp.where(flow.result == RESULTS.successful, flow.y, jnp.nan)
+
+    return jax.lax.map(one, centres, batch_size=BATCH)
+
+
+def successors(images: np.ndarray, xs: np.ndarray, vs: np.ndarray) -> np.ndarray:
+    """The cell holding each image (row-major index), −1 for images outside the box."""
+    n = xs.size - 1
+    ix = np.floor((images[:, 0] - xs[0]) / (xs[1] - xs[0]))
+    iv = np.floor((images[:, 1] - vs[0]) / (vs[1] - vs[0]))
+    inside = np.isfinite(ix) & np.isfinite(iv) & (ix >= 0) & (ix < n) & (iv >= 0) & (iv < n)
+    return np.where(inside, ix * n + iv, -1).astype(int)
+
+
+def cycles(succ: np.ndarray) -> list[list[int]]:
+    """The cycles of a map of cells (each cell has one successor; −1: it leaves the box)."""
+    done = np.zeros(succ.size, dtype=bool)
+    found: list[list[int]] = []
+    for start in range(succ.size):
+        path: list[int] = []
+        on_path: dict[int, int] = {}
+        j = start
+        while j >= 0 and not done[j] and j not in on_path:
+            on_path[j] = len(path)
+            path.append(j)
+            j = int(succ[j])
+        if j >= 0 and j in on_path:  # the path closed on itself: a new cycle
+            found.append(path[on_path[j] :])
+        done[path] = True
+    return found
+
+
+def _reached(succ: np.ndarray, found: list[list[int]], starts: np.ndarray) -> set[int]:
+    """The cycles the paths from these cells end on: a known orbit's own cycle is where the
+    path from the cell holding one of its states ends (rounding to cell centres can turn
+    a stable fixed point into a cycle of several cells near it)."""
+    on_cycle = {cell: c for c, cycle in enumerate(found) for cell in cycle}
+    out: set[int] = set()
+    for j in starts.tolist():
+        for _ in range(succ.size):  # a path reaches its cycle within n² steps
+            if j < 0 or j in on_cycle:
+                break
+            j = int(succ[j])
+        if j in on_cycle:
+            out.add(on_cycle[j])
+    return out
+
+
+def _around(cells: np.ndarray, ring: np.ndarray, size: np.ndarray) -> bool:
+    """Every cell (centre) of a cycle lies within NEAR_CELLS cells of a state of the orbit:
+    rounding to cell centres turned that orbit into this cycle (and a stable orbit with a
+    thin basin hidden in the same cells would lie there too)."""
+    gap = np.abs(cells[:, None, :] - ring[None, :, :]) / size
+    return bool(np.all(np.min(np.max(gap, axis=2), axis=1) <= NEAR_CELLS))
+
+
+def smallest_period(ring: np.ndarray) -> int:
+    """The smallest k dividing p with y(kT) = y(0) (to PERIOD_TOL), for the strobes of a
+    p-periodic orbit (Newton on the p-period map may land on an orbit of a divisor)."""
+    p = ring.shape[0]
+    tol = PERIOD_TOL * (1.0 + float(np.max(np.abs(ring))))
+    for k in range(1, p):
+        if p % k == 0 and np.max(np.abs(ring[k] - ring[0])) < tol:
+            return k
+    return p
+
+
+def cell_attractors(
+    model: Model,
+    w: float,
+    search: IsolaSearch,
+    p_max: int,
+    cont: Continuation,
+    shooting: Shooting,
+    known: Sequence[Attractor] = (),
+) -> list[Attractor]:
+    """The stable periodic orbits of period ≤ p_max the cell map finds at ω̄ = w, shot
+    (source "cells"; count: how many of the settled points reached it), other than
+    the `known` periodic attractors at w (the cycles their states lead to are skipped)."""
+    rings = [a.strobe for a in known if a.periodic and a.w == w]
+    return [
+        Attractor(
+            w=float(w),
+            source="cells",
+            period=k,
+            strobe=np.concatenate([ring, ring[:1]]),
+            count=count,
+            s=ring[0],
+            stable=True,
+            multipliers=mu,
+        )
+        for k, ring, mu, count in stable_orbits(model, w, search, p_max, cont, shooting, rings)
+    ]
+
+
+def stable_orbits(
+    model: Model,
+    w: float,
+    search: IsolaSearch,
+    p_max: int,
+    cont: Continuation,
+    shooting: Shooting,
+    known: Sequence[np.ndarray] = (),
+) -> list[tuple[int, np.ndarray, np.ndarray, int]]:
+    """(period, strobes (p, 2) from mesh phase 0, multipliers, settled points that reached
+    it) of each stable orbit found from a short cycle that no `known` state leads to.
+
+    The cells of each such cycle are settled from their centres first; a cycle that no orbit
+    found so far leads to (the centres went elsewhere, or nowhere periodic) is settled
+    again from the other points of a SUB × SUB lattice in each of its cells."""
+    m = model.with_w(w)
+    centres, xs, vs = cell_centres(*search.box(model), search.cells)
+    images = np.asarray(_images(m, jnp.asarray(centres), cont.integrator))
+    succ = successors(images, xs, vs)
+    found = cycles(succ)
+
+    size = np.array([xs[1] - xs[0], vs[1] - vs[0]])
+
+    def explained_by(rings) -> set[int]:
+        rings = list(rings)
+        out = _reached(succ, found, successors(np.concatenate([np.zeros((0, 2)), *rings]), xs, vs))
+        for c, cycle in enumerate(found):
+            near = [_around(centres[cycle], ring, size) for ring in rings]
+            if any(near):
+                out.add(c)
+        return out
+
+    explained = explained_by(known)
+    orbits: list[tuple[int, np.ndarray, np.ndarray, int]] = []
+    rejected: list[np.ndarray] = []  # where Newton failed or found an unstable orbit
+    for offsets in (np.zeros((1, 2)), _sub_offsets(xs[1] - xs[0], vs[1] - vs[0])):
+        cells = [
+            cell
+            for c, cycle in enumerate(found)
+            if len(cycle) <= p_max and c not in explained
+            for cell in cycle
+        ]
+        if not cells:
+            break
+        points = (centres[cells][:, None, :] + offsets[None, :, :]).reshape(-1, 2)
+        for p, y in _settled(m, points, p_max, cont.integrator):
+            _add(orbits, rejected, m, p, y, cont, shooting)
+        explained |= explained_by(o[1] for o in orbits)
+    return orbits
+
+
+def _add(orbits: list, rejected: list, m: Model, p: int, y, cont, shooting) -> None:
+    """Count a settled state (period p to LOOSE_TOL, 0: none) on the orbit it reached,
+    shooting that orbit if it is new (new stable orbits are appended)."""
+    if p == 0 or any(_near(r, y) for r in rejected):
+        return  # not periodic to LOOSE_TOL after SETTLE periods, or shot from here already
+    i = next((i for i, o in enumerate(orbits) if _near(o[1], y)), None)
+    if i is None:
+        orbit = _stable_orbit(m, y, p, cont, shooting)
+        if orbit is None:
+            rejected.append(y[None, :])
+            return
+        i = next((i for i, o in enumerate(orbits) if _same_orbit(o[1], orbit[1])), None)
+        if i is None:
+            orbits.append((*orbit, 0))
+            i = len(orbits) - 1
+    k, ring, mu, count = orbits[i]
+    orbits[i] = (k, ring, mu, count + 1)
+
+
+def _sub_offsets(dx: float, dv: float) -> np.ndarray:
+    """Offsets from a cell's centre of the points of a SUB × SUB lattice inside it, the
+    centre itself left out."""
+    f = (np.arange(SUB) + 0.5) / SUB - 0.5
+    offsets = np.stack(np.meshgrid(f * dx, f * dv, indexing="ij"), axis=-1).reshape(-1, 2)
+    return offsets[np.any(offsets != 0.0, axis=1)]
+
+
+@eqx.filter_jit
+def _settle_all(model: Model, states, p_max: int, integrator: Integrator):
+    """(period to LOOSE_TOL, last state, result) of each state's transient."""
+
+    def one(y):
+        ys, result = _record(model, y, SETTLE, 2 * p_max + 1, integrator)
+        return detect_period(ys, p_max, LOOSE_TOL), ys[-1], result
+
+    return jax.lax.map(one, states, batch_size=BATCH)
+
+
+def _settled(model: Model, states: np.ndarray, p_max: int, integrator: Integrator):
+    """(period, last state) of each state's transient: SETTLE periods, then 2 p_max + 1
+    recorded and their period detected to LOOSE_TOL (0: none, or the integration failed).
+    A cell centre is near the orbit, inside its basin, but often outside Newton's reach."""
+    out: list[tuple[int, np.ndarray]] = []
+    for i in range(0, len(states), BATCH):  # one vmapped batch per call: one compilation
+        part = states[i : i + BATCH]
+        chunk = np.zeros((BATCH, 2))
+        chunk[: len(part)] = part
+        periods, ends, result = _settle_all(model, jnp.asarray(chunk), p_max, integrator)
+        periods = np.where(np.asarray(result == RESULTS.successful), np.asarray(periods), 0)
+        ends = np.asarray(ends)
+        out += [(int(periods[j]), ends[j]) for j in range(len(part))]
+    return out
+
+
+def _stable_orbit(m: Model, y, p: int, cont: Continuation, shooting: Shooting):
+    """(period, strobes, multipliers) of the stable orbit Newton finds from y on the
+    p-period map, at its smallest period; None if Newton fails or the orbit is unstable."""
+    orbit = compiled_shoot(m, jnp.asarray(y), p, shooting)
+    if orbit.result != RESULTS.successful or not bool(orbit.stable):
+        return None
+    ring = strobes(m, orbit.s, p, cont)
+    k = smallest_period(ring)
+    if k < p:  # an orbit of a divisor of p: its own multipliers, from its own period
+        ring = ring[:k]
+        orbit = compiled_shoot(m, jnp.asarray(ring[0]), k, shooting)
+        if orbit.result != RESULTS.successful or not bool(orbit.stable):
+            return None
+    return k, ring, np.asarray(orbit.multipliers)
+
+
+def _near(ring: np.ndarray, y: np.ndarray, tol: float = LOOSE_TOL) -> bool:
+    """A settled state (to LOOSE_TOL) at a state of an orbit already found (no Newton)."""
+    return bool(np.min(np.max(np.abs(ring - y[None, :]), axis=1)) < tol)
+
+
+def _same_orbit(ring_a: np.ndarray, ring_b: np.ndarray, tol: float = 1e-6) -> bool:
+    """Two strobe rings of one orbit (in any phase)."""
+    if ring_a.shape != ring_b.shape:
+        return False
+    return bool(np.min(np.max(np.abs(ring_a - ring_b[0][None, :]), axis=1)) < tol)
