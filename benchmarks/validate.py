@@ -33,7 +33,9 @@ set):
   diagram's attractor search is what must find them); attractors of other periods are
   counted apart.
 
-Writes a Markdown report (a row per set and a summary) and prints the miss rate.
+Writes a Markdown report (a row per set and a summary) and prints the miss rate. The
+diagram's attractor search is checked on a subset of these sets against a dense brute
+force by `benchmarks/validate_attractors.py`.
 
     python benchmarks/validate.py [--sets 200] [--seed 2026] [--sweep-every 10]
                                   [--out benchmarks/validate_report.md]

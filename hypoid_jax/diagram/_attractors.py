@@ -6,12 +6,14 @@ integrated, `n_record` stroboscopic states y(kT) recorded, and the smallest peri
 p ≤ p_max with |y((k+p)T) − y(kT)|∞ < tol over the record detected (0: none, i.e. chaotic,
 of a higher period, or not settled).
 
-A periodic attractor is then shot as a period-p orbit (Newton from its strobe) and located
-on the computed branches of period p: each stretch of such a branch that passes its ω̄ is
-interpolated there, corrected by shooting at that ω̄, and compared with the attractor's p
-strobes (the branch may hold the orbit in any of its p phases). An attractor on no branch
-seeds a new one, continued in both directions from it: an isola when it is disconnected
-from the period-1 branch (a closed curve is stopped where it closes).
+The cell map (:mod:`hypoid_jax.diagram._cell_map`) adds the stable orbits whose basins are
+too small for a grid of transients. A periodic attractor is then shot as a period-p orbit
+(Newton from its strobe) and located on the computed branches of period p: each stretch of
+such a branch that passes its ω̄ is interpolated there, corrected by shooting at that ω̄,
+and compared with the attractor's p strobes (the branch may hold the orbit in any of its p
+phases). An attractor on no branch seeds a new one, continued in both directions from it:
+an isola when it is disconnected from the period-1 branch (a closed curve is stopped where
+it closes).
 """
 
 from __future__ import annotations
@@ -121,10 +123,12 @@ class Attractor:
 
     Attributes:
         w: the frequency ratio ω̄.
-        source: "grid" (initial-condition grid), "sweep-up" or "sweep-down".
+        source: "grid" (initial-condition grid), "sweep-up", "sweep-down" or "cells" (the
+            cell map, :mod:`hypoid_jax.diagram._cell_map`; such attractors come shot).
         period: smallest detected period p (in forcing periods), 0 if none ≤ p_max.
         strobe: the recorded strobes y(kT) (R, 2), as the transient left them.
-        count: how many grid initial conditions landed on it (1 for a sweep).
+        count: how many grid initial conditions (cell-map points) landed on it (1 for a
+            sweep).
         s: state at mesh phase 0 of the shot period-p orbit (None: not periodic, or
             shooting failed).
         stable: the shot orbit is stable (None if not shot).

@@ -33,6 +33,7 @@ from scipy.optimize import brentq
 
 import hypoid_jax as hj
 from hypoid_jax import cli
+from hypoid_jax import reference as scipy_ref
 from hypoid_jax.continuation._bifurcation import GRAZING_LOSS
 from hypoid_jax.continuation._branch_switching import run_branch
 from hypoid_jax.continuation._joining import extend, truncate
@@ -485,7 +486,7 @@ def test_reference_period_five_isola_inside_the_chaotic_band():
         1.65,
         max_period=5,
         sweeps=None,
-        isolas=hj.IsolaSearch(ws=(1.6,), grid=6, n_transient=500, n_record=48),
+        isolas=hj.IsolaSearch(ws=(1.6,)),  # the default search, at one ω̄
         chaos=None,
         progress=False,
     )
@@ -496,3 +497,37 @@ def test_reference_period_five_isola_inside_the_chaotic_band():
     assert not isola[0].pd_points()  # bounded by two folds, no doublings
     chaotic = [a for a in d.attractors if a.w == 1.6 and a.period == 0]
     assert chaotic  # it coexists with the chaotic attractor
+
+
+def test_default_search_finds_the_period_three_isola_near_0_97():
+    """A period-3 isola (ω̄ 0.9621–0.9874, stable upper part, basin a few per cent of the
+    search box) that falls between the seven ω̄ of the transient grid (the whole search
+    before the cell map, which missed it here and on the default range): the default search
+    (cell map every 0.02) finds and closes it; its two folds are certified and the SciPy
+    code confirms an orbit on it."""
+    d = hj.bifurcation_diagram(
+        hj.reference_gear(), 0.8, 1.2, max_period=3, sweeps=None, chaos=None, progress=False
+    )
+    isola = [b for b in d.branches if b.name.startswith("isola-P3")]
+    assert len(isola) == 1 and isola[0].end == "closed on itself"
+    u = isola[0].points()
+    assert (u[:, 2].min(), u[:, 2].max()) == pytest.approx((0.9621, 0.9874), abs=2e-4)
+    rows = [r for r in d.special_points_table() if r["branch"] == isola[0].name]
+    folds = [r for r in rows if r["type"] == "fold"]
+    assert len(folds) == 2 and all(r["certified"] for r in folds)
+    a = next(a for a in d.attractors if a.branch == isola[0].name)
+    want = scipy_ref.shoot(scipy_ref.params_of(d.model.with_w(a.w)), a.s, 3)
+    assert want.converged and want.stable
+    np.testing.assert_allclose(a.s, want.s, rtol=0, atol=1e-7)
+
+
+@pytest.mark.slow
+def test_default_reference_diagram_finds_every_isola():
+    d = hj.bifurcation_diagram(hj.reference_gear(), 0.2, 2.0, max_period=8, progress=False)
+    isolas = sorted(
+        (b.period, round(float(b.points()[:, 2].min()), 3))
+        for b in d.branches
+        if b.origin == "attractor"
+    )
+    assert isolas == [(3, 0.962), (3, 1.804), (5, 1.594)]
+    assert all(a.branch is not None for a in d.attractors if a.periodic and a.stable)
