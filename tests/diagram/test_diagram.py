@@ -232,7 +232,7 @@ def test_stable_switched_points_attract_nearby_transients(ref):
 def test_every_periodic_attractor_lies_on_a_branch_of_its_period(ref):
     periodic = [a for a in ref.attractors if a.periodic]
     assert len(periodic) > 20
-    assert {a.source for a in periodic} == {"sweep-up", "sweep-down", "grid"}
+    assert {a.source for a in periodic} == {"sweep-up", "sweep-down", "grid", "cells"}
     names = {b.name: b for b in ref.branches}
     for a in periodic:
         assert a.s is not None and a.stable
