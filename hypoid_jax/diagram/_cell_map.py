@@ -25,6 +25,7 @@ short cycle.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -38,12 +39,45 @@ from ..model import Model
 from ..response import detect_period
 from ._attractors import Attractor, IsolaSearch, _record
 
+MARGIN = 0.25  # the cell box reaches this × the known states' spread beyond them
 BATCH = 8  # cells per vmapped period map: larger batches wait for their slowest cell
 PERIOD_TOL = 1e-7  # a shot orbit returning to within this (× scale) after k periods has period k
 SETTLE = 20  # periods integrated from a cycle's cell before Newton starts there
 LOOSE_TOL = 2e-2  # ... and the period test on the strobes after them (Newton decides)
 NEAR_CELLS = 1.5  # a cycle of cells this close (in cells) to a known orbit is that orbit
 SUB = 3  # each cell of a short cycle is settled from SUB × SUB points inside it
+
+
+Box = tuple[tuple[float, float], tuple[float, float]]  # ((X low, X high), (X' low, X' high))
+
+
+def covering_box(box: Box, states: Sequence[np.ndarray], margin: float = MARGIN) -> Box:
+    """The box grown to hold every finite state given (the computed branches, the sweeps),
+    with `margin` × their spread beyond them: other branches and isolas tend to live where
+    the known orbits do, and a box around the static deflection is too small for strongly
+    excited sets (the attractor campaign's set 4 has stable orbits at X ≈ 5.5)."""
+    pts = [np.asarray(s, dtype=float).reshape(-1, 2) for s in states]
+    pts = np.concatenate([np.zeros((0, 2)), *pts])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if not pts.size:
+        return box
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    lo, hi = lo - margin * (hi - lo), hi + margin * (hi - lo)
+    return tuple(
+        (min(b[0], float(a)), max(b[1], float(c))) for b, a, c in zip(box, lo, hi, strict=True)
+    )
+
+
+def cell_boxes(box: Box, states: Sequence[np.ndarray]) -> list[Box]:
+    """The search's box, and the box covering the computed states where that is larger.
+
+    Both are searched (the second with as many more cells as keep the cell size): whether a
+    thin basin's orbit closes into a cycle of cells depends on where the cell edges fall,
+    and on the reference set each grid finds isolas the other misses (the larger box alone
+    finds the period-3 isola at ω̄ ≈ 0.58 outside the default box, and loses the period-3
+    isola at 0.96 and the period-5 one that the default box finds)."""
+    cover = covering_box(box, states)
+    return [box] if cover == box else [box, cover]
 
 
 def cell_centres(x_range, v_range, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -136,10 +170,12 @@ def cell_attractors(
     cont: Continuation,
     shooting: Shooting,
     known: Sequence[Attractor] = (),
+    box: Box | None = None,
 ) -> list[Attractor]:
     """The stable periodic orbits of period ≤ p_max the cell map finds at ω̄ = w, shot
     (source "cells"; count: how many of the settled points reached it), other than
-    the `known` periodic attractors at w (the cycles their states lead to are skipped)."""
+    the `known` periodic attractors at w (the cycles their states lead to are skipped),
+    over `box` (default: the search's box; a larger one gets more cells of the same size)."""
     rings = [a.strobe for a in known if a.periodic and a.w == w]
     return [
         Attractor(
@@ -152,7 +188,7 @@ def cell_attractors(
             stable=True,
             multipliers=mu,
         )
-        for k, ring, mu, count in stable_orbits(model, w, search, p_max, cont, shooting, rings)
+        for k, ring, mu, count in stable_orbits(model, w, search, p_max, cont, shooting, rings, box)
     ]
 
 
@@ -164,6 +200,7 @@ def stable_orbits(
     cont: Continuation,
     shooting: Shooting,
     known: Sequence[np.ndarray] = (),
+    box: Box | None = None,
 ) -> list[tuple[int, np.ndarray, np.ndarray, int]]:
     """(period, strobes (p, 2) from mesh phase 0, multipliers, settled points that reached
     it) of each stable orbit found from a short cycle that no `known` state leads to.
@@ -172,7 +209,17 @@ def stable_orbits(
     found so far leads to (the centres went elsewhere, or nowhere periodic) is settled
     again from the other points of a SUB × SUB lattice in each of its cells."""
     m = model.with_w(w)
-    centres, xs, vs = cell_centres(*search.box(model), search.cells)
+    default = search.box(model)
+    box = box or default
+    # as many cells as keep the default box's cell size (a coarser map loses thin basins)
+    n = max(
+        search.cells,
+        *(
+            math.ceil(search.cells * (b[1] - b[0]) / (d[1] - d[0]))
+            for b, d in zip(box, default, strict=True)
+        ),
+    )
+    centres, xs, vs = cell_centres(*box, n)
     images = np.asarray(_images(m, jnp.asarray(centres), cont.integrator))
     succ = successors(images, xs, vs)
     found = cycles(succ)

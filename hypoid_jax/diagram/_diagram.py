@@ -41,7 +41,7 @@ from ..model import GearParameters, Model
 from ..response import frequency_response
 from ._attractors import Attractor, IsolaSearch, grid_attractors, locate, place_attractors
 from ._attractors import sweep_attractors as _sweep_attractors
-from ._cell_map import cell_attractors
+from ._cell_map import cell_attractors, cell_boxes
 from ._chaos import ChaosScan, SweepSettings, chaos_windows, lyapunov_scan, poincare_sweeps
 from ._result import Diagram
 
@@ -146,11 +146,21 @@ def bifurcation_diagram(
                 raw += grid_attractors(model, float(w), isolas, max_period, cont.integrator)
             if isolas.cells:
                 ws = isolas.cell_frequencies(w_min, w_max)
-                log(f"isolas: a cell map of {isolas.cells}² cells at {ws.size} frequencies")
-                for w in ws:
-                    raw += cell_attractors(
-                        model, float(w), isolas, max_period, cont, shooting, known=raw
+                states = [b.points()[:, :2] for b in branches]
+                states += [np.asarray(s.strobe) for s in (up, down) if s is not None]
+                boxes = cell_boxes(isolas.box(model), states)
+                log(
+                    f"isolas: cell maps at {ws.size} frequencies over "
+                    + " and ".join(
+                        f"X {b[0][0]:.3g}…{b[0][1]:.3g}, X' {b[1][0]:.3g}…{b[1][1]:.3g}"
+                        for b in boxes
                     )
+                )
+                for w in ws:
+                    for box in boxes:
+                        raw += cell_attractors(
+                            model, float(w), isolas, max_period, cont, shooting, raw, box
+                        )
         log(f"  locating {sum(a.periodic for a in raw)} periodic attractors on the branches")
         attractors, new = place_attractors(model, raw, branches, cont, shooting, taken, log)
         if new:

@@ -7,7 +7,14 @@ from helpers import ref
 
 import hypoid_jax as hj
 from hypoid_jax.continuation import make_continuation
-from hypoid_jax.diagram._cell_map import cell_attractors, cycles, smallest_period, successors
+from hypoid_jax.diagram._cell_map import (
+    cell_attractors,
+    cell_boxes,
+    covering_box,
+    cycles,
+    smallest_period,
+    successors,
+)
 
 
 def test_cycles_of_a_map_of_cells():
@@ -21,6 +28,19 @@ def test_successors_send_images_outside_the_box_nowhere():
     xs, vs = np.linspace(0.0, 2.0, 3), np.linspace(0.0, 2.0, 3)  # 2 × 2 cells of size 1
     images = np.array([[0.5, 0.5], [0.5, 1.5], [1.5, 0.5], [2.5, 0.5], [np.nan, 0.0]])
     assert successors(images, xs, vs).tolist() == [0, 1, 2, -1, -1]
+
+
+def test_covering_box_grows_only_where_states_lie_outside():
+    box = ((-1.0, 3.0), (-2.0, 2.0))
+    inside = [np.array([[0.0, 0.0], [1.0, 1.0]])]
+    assert covering_box(box, inside) == box and cell_boxes(box, inside) == [box]
+    # X spread 0…6 → reaches 6 + 0.25·6 = 7.5 (and −1.5 below); X' stays inside
+    states = [np.array([[0.0, 0.5], [6.0, -0.5]]), np.array([[np.nan, 9.0]])]
+    grown = ((-1.5, 7.5), (-2.0, 2.0))
+    np.testing.assert_allclose(covering_box(box, states), grown, rtol=0, atol=1e-12)
+    boxes = cell_boxes(box, states)
+    assert len(boxes) == 2 and boxes[0] == box
+    np.testing.assert_allclose(boxes[1], grown, rtol=0, atol=1e-12)
 
 
 def test_smallest_period_of_strobes():

@@ -529,5 +529,10 @@ def test_default_reference_diagram_finds_every_isola():
         for b in d.branches
         if b.origin == "attractor"
     )
-    assert isolas == [(3, 0.962), (3, 1.804), (5, 1.594)]
+    assert isolas == [(3, 0.579), (3, 0.962), (3, 1.804), (5, 1.594)]
+    for b in (b for b in d.branches if b.origin == "attractor"):  # the SciPy code agrees
+        a = next(a for a in d.attractors if a.branch == b.name and a.stable)
+        want = scipy_ref.shoot(scipy_ref.params_of(d.model.with_w(a.w)), a.s, b.period)
+        assert want.converged and want.stable
+        np.testing.assert_allclose(a.s, want.s, rtol=0, atol=1e-7)
     assert all(a.branch is not None for a in d.attractors if a.periodic and a.stable)
