@@ -415,6 +415,13 @@ def test_bad_arguments_are_plain_errors():
         hj.SweepSettings(n_record=0)
     with pytest.raises(ValueError, match="ws"):
         hj.IsolaSearch(ws=(0.5, -1.0))
+    with pytest.raises(ValueError, match="cells"):
+        hj.IsolaSearch(cells=-1)
+    with pytest.raises(ValueError, match="cells"):
+        hj.IsolaSearch(cells=2.5)
+    with pytest.raises(ValueError, match="cell_step"):
+        hj.IsolaSearch(cell_step=0.0)
+    assert hj.IsolaSearch(cells=0).cells == 0  # 0 turns the cell map off
 
 
 # -- slow: the cascade and the chaotic attractor on the reference set -----------------------
