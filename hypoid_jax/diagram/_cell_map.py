@@ -39,7 +39,8 @@ from ..model import Model
 from ..response import detect_period
 from ._attractors import Attractor, IsolaSearch, _record
 
-MARGIN = 0.25  # the cell box reaches this × the known states' spread beyond them
+MARGIN = 0.25  # the covering box reaches this × the known states' spread beyond them ...
+MAX_GROWTH = 1.0  # ... but grows by at most this × its width each side (≤ 3 × the cells)
 BATCH = 8  # cells per vmapped period map: larger batches wait for their slowest cell
 PERIOD_TOL = 1e-7  # a shot orbit returning to within this (× scale) after k periods has period k
 SETTLE = 20  # periods integrated from a cycle's cell before Newton starts there
@@ -63,9 +64,11 @@ def covering_box(box: Box, states: Sequence[np.ndarray], margin: float = MARGIN)
         return box
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     lo, hi = lo - margin * (hi - lo), hi + margin * (hi - lo)
-    return tuple(
-        (min(b[0], float(a)), max(b[1], float(c))) for b, a, c in zip(box, lo, hi, strict=True)
-    )
+    out = []
+    for (b_lo, b_hi), a, c in zip(box, lo, hi, strict=True):
+        reach = MAX_GROWTH * (b_hi - b_lo)  # a diverged state must not blow up the grid
+        out.append((max(min(b_lo, float(a)), b_lo - reach), min(max(b_hi, float(c)), b_hi + reach)))
+    return tuple(out)
 
 
 def cell_boxes(box: Box, states: Sequence[np.ndarray]) -> list[Box]:

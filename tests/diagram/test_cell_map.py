@@ -34,10 +34,12 @@ def test_covering_box_grows_only_where_states_lie_outside():
     box = ((-1.0, 3.0), (-2.0, 2.0))
     inside = [np.array([[0.0, 0.0], [1.0, 1.0]])]
     assert covering_box(box, inside) == box and cell_boxes(box, inside) == [box]
-    # X spread 0…6 → reaches 6 + 0.25·6 = 7.5 (and −1.5 below); X' stays inside
-    states = [np.array([[0.0, 0.5], [6.0, -0.5]]), np.array([[np.nan, 9.0]])]
-    grown = ((-1.5, 7.5), (-2.0, 2.0))
+    # X spread 0…4 → reaches 4 + 0.25·4 = 5 (and −1 below); X' stays inside
+    states = [np.array([[0.0, 0.5], [4.0, -0.5]]), np.array([[np.nan, 9.0]])]
+    grown = ((-1.0, 5.0), (-2.0, 2.0))
     np.testing.assert_allclose(covering_box(box, states), grown, rtol=0, atol=1e-12)
+    far = [np.array([[0.0, 0.0], [1e12, 0.0]])]  # a diverged state: growth capped
+    assert covering_box(box, far) == ((-5.0, 7.0), (-2.0, 2.0))  # the margin reaches down too
     boxes = cell_boxes(box, states)
     assert len(boxes) == 2 and boxes[0] == box
     np.testing.assert_allclose(boxes[1], grown, rtol=0, atol=1e-12)
