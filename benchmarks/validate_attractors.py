@@ -30,7 +30,12 @@ import numpy as np  # noqa: E402
 
 import hypoid_jax as hj  # noqa: E402
 from hypoid_jax.continuation import strobes  # noqa: E402
-from hypoid_jax.diagram._attractors import grid_attractors, locate, shoot_attractor  # noqa: E402
+from hypoid_jax.diagram._attractors import (  # noqa: E402
+    _nearest,
+    grid_attractors,
+    locate,
+    shoot_attractor,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from validate import draw  # noqa: E402
@@ -50,7 +55,7 @@ def brute_force(d, step: float, n_transient: int) -> list[tuple[float, int, str 
             a = shoot_attractor(d.model, a, shooting)
             if a.s is None or not a.stable:
                 continue
-            if any(np.max(np.abs(r - a.s[None, :]), axis=1).min() < 1e-6 for r in seen):
+            if any(_nearest(r, a.s) < 1e-6 for r in seen):
                 continue  # the same orbit from another initial state
             ring = strobes(d.model.with_w(float(w)), a.s, a.period, cont)
             seen.append(ring)

@@ -199,9 +199,7 @@ def grid_attractors(
 def _same_attractor(a: Attractor, b: Attractor) -> bool:
     if a.period != b.period or a.period == 0:
         return False
-    p = a.period
-    d = np.min(np.max(np.abs(b.strobe[:p] - a.strobe[0][None, :]), axis=1))
-    return bool(d < SAME_ATTRACTOR_TOL)
+    return _nearest(b.strobe[: a.period], a.strobe[0]) < SAME_ATTRACTOR_TOL
 
 
 def sweep_attractors(sweep: Sweep) -> list[Attractor]:
@@ -269,6 +267,7 @@ def locate(
 
 
 def _nearest(strobe_set: np.ndarray, s: np.ndarray) -> float:
+    """Max-norm distance from s to the nearest of the states (an orbit's strobes)."""
     return float(np.min(np.max(np.abs(strobe_set - s[None, :]), axis=1)))
 
 

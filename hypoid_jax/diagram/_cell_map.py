@@ -25,6 +25,7 @@ short cycle.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -37,7 +38,7 @@ from ..continuation import Continuation, compiled_shoot, strobes
 from ..engine import RESULTS, Integrator, Shooting, period_map
 from ..model import Model
 from ..response import detect_period
-from ._attractors import Attractor, IsolaSearch, _record
+from ._attractors import MATCH_TOL, Attractor, IsolaSearch, _nearest, _record
 
 MARGIN = 0.25  # the covering box reaches this × the known states' spread beyond them ...
 MAX_GROWTH = 1.0  # ... but grows by at most this × its width each side (≤ 3 × the cells)
@@ -176,37 +177,9 @@ def cell_attractors(
     box: Box | None = None,
 ) -> list[Attractor]:
     """The stable periodic orbits of period ≤ p_max the cell map finds at ω̄ = w, shot
-    (source "cells"; count: how many of the settled points reached it), other than
-    the `known` periodic attractors at w (the cycles their states lead to are skipped),
-    over `box` (default: the search's box; a larger one gets more cells of the same size)."""
-    rings = [a.strobe for a in known if a.periodic and a.w == w]
-    return [
-        Attractor(
-            w=float(w),
-            source="cells",
-            period=k,
-            strobe=np.concatenate([ring, ring[:1]]),
-            count=count,
-            s=ring[0],
-            stable=True,
-            multipliers=mu,
-        )
-        for k, ring, mu, count in stable_orbits(model, w, search, p_max, cont, shooting, rings, box)
-    ]
-
-
-def stable_orbits(
-    model: Model,
-    w: float,
-    search: IsolaSearch,
-    p_max: int,
-    cont: Continuation,
-    shooting: Shooting,
-    known: Sequence[np.ndarray] = (),
-    box: Box | None = None,
-) -> list[tuple[int, np.ndarray, np.ndarray, int]]:
-    """(period, strobes (p, 2) from mesh phase 0, multipliers, settled points that reached
-    it) of each stable orbit found from a short cycle that no `known` state leads to.
+    (source "cells"; count: how many of the settled points reached it), from the short
+    cycles that none of the `known` periodic attractors at w leads to, over `box` (default:
+    the search's box; a larger one gets more cells of the same size).
 
     The cells of each such cycle are settled from their centres first; a cycle that no orbit
     found so far leads to (the centres went elsewhere, or nowhere periodic) is settled
@@ -226,22 +199,22 @@ def stable_orbits(
     images = np.asarray(_images(m, jnp.asarray(centres), cont.integrator))
     succ = successors(images, xs, vs)
     found = cycles(succ)
-
     size = np.array([xs[1] - xs[0], vs[1] - vs[0]])
 
     def explained_by(rings) -> set[int]:
         rings = list(rings)
         out = _reached(succ, found, successors(np.concatenate([np.zeros((0, 2)), *rings]), xs, vs))
-        for c, cycle in enumerate(found):
-            near = [_around(centres[cycle], ring, size) for ring in rings]
-            if any(near):
-                out.add(c)
+        out |= {
+            c
+            for c, cycle in enumerate(found)
+            if any(_around(centres[cycle], ring, size) for ring in rings)
+        }
         return out
 
-    explained = explained_by(known)
-    orbits: list[tuple[int, np.ndarray, np.ndarray, int]] = []
+    explained = explained_by(a.strobe for a in known if a.periodic and a.w == w)
+    orbits: list[Attractor] = []
     rejected: list[np.ndarray] = []  # where Newton failed or found an unstable orbit
-    for offsets in (np.zeros((1, 2)), _sub_offsets(xs[1] - xs[0], vs[1] - vs[0])):
+    for offsets in (np.zeros((1, 2)), _sub_offsets(*size)):
         cells = [
             cell
             for c, cycle in enumerate(found)
@@ -253,27 +226,40 @@ def stable_orbits(
         points = (centres[cells][:, None, :] + offsets[None, :, :]).reshape(-1, 2)
         for p, y in _settled(m, points, p_max, cont.integrator):
             _add(orbits, rejected, m, p, y, cont, shooting)
-        explained |= explained_by(o[1] for o in orbits)
+        explained |= explained_by(a.strobe for a in orbits)
     return orbits
 
 
-def _add(orbits: list, rejected: list, m: Model, p: int, y, cont, shooting) -> None:
+def _add(orbits: list[Attractor], rejected: list, m: Model, p: int, y, cont, shooting) -> None:
     """Count a settled state (period p to LOOSE_TOL, 0: none) on the orbit it reached,
     shooting that orbit if it is new (new stable orbits are appended)."""
-    if p == 0 or any(_near(r, y) for r in rejected):
+    if p == 0 or any(_nearest(r, y) < LOOSE_TOL for r in rejected):
         return  # not periodic to LOOSE_TOL after SETTLE periods, or shot from here already
-    i = next((i for i, o in enumerate(orbits) if _near(o[1], y)), None)
+    i = next((i for i, a in enumerate(orbits) if _nearest(a.strobe, y) < LOOSE_TOL), None)
     if i is None:
         orbit = _stable_orbit(m, y, p, cont, shooting)
         if orbit is None:
             rejected.append(y[None, :])
             return
-        i = next((i for i, o in enumerate(orbits) if _same_orbit(o[1], orbit[1])), None)
+        k, ring, mu = orbit
+        same = (a.period == k and _nearest(a.strobe, ring[0]) < MATCH_TOL for a in orbits)
+        i = next((i for i, is_same in enumerate(same) if is_same), None)
         if i is None:
-            orbits.append((*orbit, 0))
+            strobe = np.concatenate([ring, ring[:1]])  # as a transient's: ends where it starts
+            orbits.append(
+                Attractor(
+                    w=float(m.w),
+                    source="cells",
+                    period=k,
+                    strobe=strobe,
+                    count=0,
+                    s=ring[0],
+                    stable=True,
+                    multipliers=mu,
+                )
+            )
             i = len(orbits) - 1
-    k, ring, mu, count = orbits[i]
-    orbits[i] = (k, ring, mu, count + 1)
+    orbits[i] = dataclasses.replace(orbits[i], count=orbits[i].count + 1)
 
 
 def _sub_offsets(dx: float, dv: float) -> np.ndarray:
@@ -325,15 +311,3 @@ def _stable_orbit(m: Model, y, p: int, cont: Continuation, shooting: Shooting):
         if orbit.result != RESULTS.successful or not bool(orbit.stable):
             return None
     return k, ring, np.asarray(orbit.multipliers)
-
-
-def _near(ring: np.ndarray, y: np.ndarray, tol: float = LOOSE_TOL) -> bool:
-    """A settled state (to LOOSE_TOL) at a state of an orbit already found (no Newton)."""
-    return bool(np.min(np.max(np.abs(ring - y[None, :]), axis=1)) < tol)
-
-
-def _same_orbit(ring_a: np.ndarray, ring_b: np.ndarray, tol: float = 1e-6) -> bool:
-    """Two strobe rings of one orbit (in any phase)."""
-    if ring_a.shape != ring_b.shape:
-        return False
-    return bool(np.min(np.max(np.abs(ring_a - ring_b[0][None, :]), axis=1)) < tol)
