@@ -177,6 +177,13 @@ def off_branch_attractors(response, model, w, period: int) -> tuple[int, int, li
     return off, other, notes
 
 
+def write_report(out: str, lines: list[str], summary: str) -> None:
+    """Write the Markdown report and print its summary (shared by the campaign scripts)."""
+    Path(out).write_text("\n".join(lines) + "\n")
+    print(summary)
+    print(f"report: {out}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sets", type=int, default=200)
@@ -275,9 +282,7 @@ def main() -> int:
             f" {r['duplicated']} | {r['uncertified']} | {r['join']} | {r.get('off_branch', '')} |"
             f" {notes} |"
         )
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print(summary)
-    print(f"report: {args.out}")
+    write_report(args.out, lines, summary)
     return 0
 
 

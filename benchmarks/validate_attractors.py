@@ -38,7 +38,7 @@ from hypoid_jax.diagram._attractors import (  # noqa: E402
 )
 
 sys.path.insert(0, str(Path(__file__).parent))
-from validate import draw  # noqa: E402
+from validate import draw, write_report  # noqa: E402
 
 
 def brute_force(d, step: float, n_transient: int) -> list[tuple[float, int, str | None]]:
@@ -153,9 +153,7 @@ def main() -> int:
             f"| {r['set']} | {w} | {r['stable_orbits']} | {r['branches']} | {r['isolas']} |"
             f" {'; '.join(r['missed']) or 0} | {r['diagram_s']:.0f} | {r['brute_s']:.0f} |"
         )
-    Path(args.out).write_text("\n".join(lines) + "\n")
-    print(summary)
-    print(f"report: {args.out}")
+    write_report(args.out, lines, summary)
     return 0
 
 
