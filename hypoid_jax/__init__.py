@@ -14,6 +14,7 @@ re-exported here.
 # float64 before JAX starts)
 from .engine import (
     DOUBLE_SIDED,
+    NO_CONTACT,
     NO_IMPACT,
     REGIME_NAMES,
     RESULTS,

@@ -9,6 +9,8 @@ import math
 import sys
 
 DEFAULT_OUT = "frc_out"
+
+
 class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line on stderr (exit status 2)."""
 
@@ -79,6 +81,26 @@ def problem_from_args(args):
     from ..model import load_problem
 
     return load_problem(args.config)
+
+
+def output_directory(path: str, option: str = "--out"):
+    """The output folder of a command, created and checked writable before any work (a
+    traceback after a long computation loses it); ConfigError naming the path if not."""
+    import tempfile
+    from pathlib import Path
+
+    from ..model import ConfigError
+
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{option} {path}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as e:
+        raise ConfigError(f"{option} {path}: cannot write there: {e.strerror}") from None
+    return out
 
 
 def jsonable(x):

@@ -33,7 +33,7 @@ import math
 import sys
 from collections.abc import Mapping
 
-from ._common import add_frequency_range, int_at_least, range_and_continuation
+from ._common import add_frequency_range, int_at_least, output_directory, range_and_continuation
 
 DEFAULT_OUT = "diagram_out"
 _PARTS = ("sweeps", "isolas", "chaos")
@@ -155,6 +155,7 @@ def run_diagram(args) -> int:
     if args.max_period is not None:
         options["max_period"] = args.max_period
     cont, w_min, w_max = range_and_continuation(problem, args)
+    output_directory(args.out)
     system = problem.gear if problem.gear is not None else problem.model(w_min)
     try:
         diagram = bifurcation_diagram(

@@ -13,7 +13,13 @@ from __future__ import annotations
 
 import sys
 
-from ._common import DEFAULT_OUT, add_frequency_range, int_at_least, range_and_continuation
+from ._common import (
+    DEFAULT_OUT,
+    add_frequency_range,
+    int_at_least,
+    output_directory,
+    range_and_continuation,
+)
 
 
 def add_frc(sub, common) -> None:
@@ -48,6 +54,7 @@ def run_frc(args) -> int:
 
     problem = load_problem(args.config)
     cont, w_min, w_max = range_and_continuation(problem, args)
+    output_directory(args.out)
     system = problem.gear if problem.gear is not None else problem.model(w_min)
     try:
         response = frequency_response(

@@ -15,6 +15,7 @@ sets EQX_ON_ERROR already.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..engine import configure_cache, env_flag, errors_as_nan
@@ -42,6 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"hypoid-jax {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout left (`| head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as e:  # an output that could not be written after all (disk full, ...)
+        where = f" {e.filename}" if e.filename else ""
+        print(
+            f"hypoid-jax {args.command}: error: cannot write{where}: {e.strerror}", file=sys.stderr
+        )
+        return 2
 
 
 # -- environment -------------------------------------------------------------------------
@@ -54,7 +64,6 @@ def _parser() -> argparse.ArgumentParser:
     for add in _COMMANDS:
         add(sub, common)
     return parser
-
 
 
 _COMMANDS = (add_orbit, add_frc, add_sensitivity, add_study, add_diagram)

@@ -7,6 +7,13 @@ import functools
 
 from ._common import int_at_least, physical_fields, positive_float, problem_from_args, write_json
 
+_FLOATING = (
+    "no tooth contact over the period: the unloaded pair floats inside the backlash (no"
+    " rattle at this excitation); every offset of X keeping |X| <= 1 is also a periodic"
+    " orbit, so stability is neutral (multiplier 1) and this is the member nearest the"
+    " transient's end"
+)
+
 
 def add_orbit(sub, common) -> None:
     p = sub.add_parser(
@@ -62,6 +69,11 @@ def _run_orbit(args) -> int:
     shooting = Shooting(max_steps=args.max_newton_steps)
     orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
     ok = bool(orbit.result == RESULTS.successful)
+    regime = REGIME_NAMES[int(m.regime)]
+    floating = ok and regime == "no_contact"
+    # Stability means nothing for a point that is not an orbit; a floating orbit is neutral
+    # (multiplier 1: its offset inside the backlash is free).
+    stable = bool(orbit.stable) if ok and not floating else None
     record = {
         "w": args.w,
         "period": args.period,
@@ -71,7 +83,7 @@ def _run_orbit(args) -> int:
         "defect": orbit.defect,
         "s": orbit.s,
         "multipliers": orbit.multipliers,
-        "stable": bool(orbit.stable),
+        "stable": stable,
         "det_check": orbit.det_error,
         "x_max": m.x_max,
         "x_min": m.x_min,
@@ -81,7 +93,8 @@ def _run_orbit(args) -> int:
         "force_max": m.force_max,
         "force_min": m.force_min,
         "accel_max": m.accel_max,
-        "regime": REGIME_NAMES[int(m.regime)],
+        "regime": regime,
+        "note": _FLOATING if floating else None,
         "harmonics": m.harmonics,
         **physical_fields(m, problem.gear, args.w),
     }

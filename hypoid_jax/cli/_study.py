@@ -11,18 +11,9 @@ config.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-
-def _at_least_one(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return value
+from ._common import int_at_least, output_directory
 
 
 def add_study(sub, common) -> None:
@@ -43,7 +34,7 @@ def add_study(sub, common) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument(
         "--workers",
-        type=_at_least_one,
+        type=int_at_least(1),
         default=DEFAULT_WORKERS,
         metavar="N",
         help=f"local worker processes (default {DEFAULT_WORKERS}; 1: this process)",
@@ -55,7 +46,7 @@ def add_study(sub, common) -> None:
     )
     p.add_argument(
         "--chunk-size",
-        type=_at_least_one,
+        type=int_at_least(1),
         default=DEFAULT_CHUNK,
         metavar="K",
         help=f"parameter sets per vmapped call (default {DEFAULT_CHUNK})",
@@ -71,6 +62,7 @@ def run_study_command(args) -> int:
     if args.config is None:
         raise ConfigError("study needs --config FILE.toml with a [study] table")
     study = Study.from_config(args.config)
+    output_directory(args.out)
     try:
         result = run_study(
             study,

@@ -191,9 +191,7 @@ class SpecialPoints(eqx.Module):
             n=jnp.zeros((), int),
         )
 
-    def add(
-        self, kind, index, u, mu, measures, precision, test_value, residual, converged, where
-    ):
+    def add(self, kind, index, u, mu, measures, precision, test_value, residual, converged, where):
         """Append one point when `where` holds (and capacity remains)."""
         i = jnp.minimum(self.n, self.kind.shape[0] - 1)
         room = where & (self.n < self.kind.shape[0])

@@ -6,6 +6,7 @@ the period and the start guess); a run resumes only from its own problem's check
 
 import hashlib
 import os
+import zipfile
 from pathlib import Path
 
 import jax
@@ -46,7 +47,7 @@ def load(path, shape, fingerprint: str):
             saved = str(data["fingerprint"])
             leaves = [data[f"leaf{i}"] for i in range(len(leaves_like))]
             extra = len(data.files) - 1 - len(leaves_like)
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:  # truncated
         raise ValueError(f"checkpoint {os.fspath(path)}: not a readable checkpoint ({e})") from None
     if saved != fingerprint:
         raise ValueError(

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import jax.numpy as jnp
 
-from ..engine import RESULTS
+from ..engine import NO_CONTACT, RESULTS, contact_regime
 from ..model import Model
 from . import _compiled
 from ._bifurcation import SpecialPoints
@@ -69,6 +69,14 @@ def run_continuation(
                 f"no periodic orbit found at the range start {parameter} = {w_min:g}"
                 f" (period {n_periods}): {RESULTS[orbit.result]}; try another w_min, a start"
                 " guess, or another n_periods"
+            )
+        if int(contact_regime(orbit.flow)) == NO_CONTACT:
+            raise FrequencyResponseError(
+                f"at the range start {parameter} = {w_min:g} the unloaded pair floats inside"
+                " the backlash without touching a flank (no rattle at this excitation): its"
+                " periodic orbits form a family (any offset), which has no curve to follow;"
+                " give a light load (mean_force > 0) to follow rattle, or a start guess on an"
+                " impacting orbit"
             )
         return _compiled.normalised(_compiled.compiled_init(model, orbit.s, n_periods, cont))
 

@@ -69,5 +69,3 @@ def tangent(jacobian: Float[Array, "2 3"], previous: Float[Array, " 3"]) -> Floa
     bordered = jnp.concatenate([jacobian, previous[None, :]], axis=0)
     t = jnp.linalg.solve(bordered, jnp.zeros(3).at[2].set(1.0))
     return t / jnp.linalg.norm(t)
-
-

@@ -57,7 +57,6 @@ _CHORD_MAX_RUN = 3
 CHORD, DEFECT, MEASURED = 0, 1, 2
 
 
-
 class _Point(eqx.Module):
     """A converged point with everything computed from its one evaluation."""
 
@@ -519,5 +518,3 @@ def continue_orbit(
     """The whole branch, special points included, in one call (jit- and vmap-friendly)."""
     state = init(model, s, n_periods, cont, direction, tangent0)
     return advance(state, cont, jnp.iinfo(jnp.int32).max).branch
-
-

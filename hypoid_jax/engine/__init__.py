@@ -31,6 +31,7 @@ from ._flow import (  # noqa: E402
 from ._lyapunov import lyapunov_exponents  # noqa: E402
 from ._measures import (  # noqa: E402
     DOUBLE_SIDED,
+    NO_CONTACT,
     NO_IMPACT,
     REGIME_NAMES,
     SINGLE_SIDED,

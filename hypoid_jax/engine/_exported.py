@@ -12,6 +12,7 @@ runtime checks in "raise" mode insert host callbacks) falls back to `eqx.filter_
 import functools
 import hashlib
 import importlib.metadata
+import os
 from pathlib import Path
 
 import equinox as eqx
@@ -87,7 +88,10 @@ class exported:
         path = directory / f"{self.fn.__name__}-{key}.jaxexport"
         try:
             if path.exists():
-                return export.deserialize(bytearray(path.read_bytes())).call
+                try:
+                    return export.deserialize(bytearray(path.read_bytes())).call
+                except Exception:  # noqa: BLE001 - a damaged entry (truncated): export anew
+                    path.unlink(missing_ok=True)
             fn = self.fn
 
             def flat(*flat_leaves):
@@ -97,7 +101,7 @@ class exported:
             specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
             module = export.export(jax.jit(flat))(*specs)
             directory.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")  # processes may export at once
             tmp.write_bytes(module.serialize())
             tmp.replace(path)
             return module.call

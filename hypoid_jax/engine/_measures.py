@@ -11,8 +11,8 @@ from ..model import BACK, SEPARATED, GearParameters, Model, phase_field, region_
 from ._flow import Flow, Integrator, measured_period, newton_along_orbit
 from ._orbit_statistics import FORCE_MAX, N_HARMONICS, X_MAX, X_MIN, OrbitStatistics
 
-NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED = 0, 1, 2
-REGIME_NAMES = ("no_impact", "single_sided", "double_sided")
+NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED, NO_CONTACT = 0, 1, 2, 3
+REGIME_NAMES = ("no_impact", "single_sided", "double_sided", "no_contact")
 _EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best candidate; the value is stationary
 
 
@@ -28,7 +28,8 @@ class Measures(eqx.Module):
             the solver's step ends.
         accel_max: max |X''| (d²X/dτ²) at the solver's step ends, the gear-body acceleration
             (noise proxy).
-        regime: NO_IMPACT, SINGLE_SIDED (contact loss) or DOUBLE_SIDED (back-flank impact).
+        regime: NO_IMPACT, SINGLE_SIDED (contact loss), DOUBLE_SIDED (back-flank impact), or
+            NO_CONTACT (never touches a flank: an unloaded pair floating in the backlash).
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
             mean; Fourier integrals over the orbit).
         first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
@@ -66,7 +67,9 @@ def contact_regime(flow: Flow) -> Int[Array, ""]:
     regions = jnp.where(valid, flow.switch_region, flow.initial_region)
     lost = jnp.any(regions == SEPARATED) | (flow.initial_region == SEPARATED)
     back = jnp.any(regions == BACK) | (flow.initial_region == BACK)
-    return jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
+    regime = jnp.where(back, DOUBLE_SIDED, jnp.where(lost, SINGLE_SIDED, NO_IMPACT))
+    floating = (flow.initial_region == SEPARATED) & (flow.n_switches == 0)
+    return jnp.where(floating, NO_CONTACT, regime)
 
 
 def _along_flow(fn, args):
@@ -160,6 +163,9 @@ def physical_measures(measures: Measures, gear: GearParameters) -> dict:
         "dte_pp_um": gear.dte_um(measures.x_max - measures.x_min),
         "dte_rms_um": gear.dte_um(measures.rms),
         "max_mesh_force_N": gear.force_n(measures.force_max),
-        "dynamic_factor": gear.force_n(measures.force_max) / gear.mean_force,
+        # undefined unloaded (F_m = 0: the rattle case), NaN rather than ±inf
+        "dynamic_factor": jnp.where(
+            gear.mean_force != 0, gear.force_n(measures.force_max) / gear.mean_force, jnp.nan
+        ),
         "max_dte_acceleration_m_s2": gear.acceleration(measures.accel_max),
     }

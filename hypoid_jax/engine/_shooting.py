@@ -115,7 +115,10 @@ def shoot(model: Model, guess, n_periods: int = 1, shooting: Shooting = Shooting
     converged and every integration succeeded).
     """
     integrator = shooting.integrator
-    solver = optx.Newton(rtol=shooting.rtol, atol=shooting.atol, linear_solver=lx.LU())
+    # SVD, not LU: unloaded, an orbit that never touches a flank is one of a family (any
+    # offset inside the backlash), Φ − I has a zero column, and the minimum-norm step goes
+    # to the nearest member instead of dividing by zero.
+    solver = optx.Newton(rtol=shooting.rtol, atol=shooting.atol, linear_solver=lx.SVD())
     sol = optx.root_find(
         _defect,
         solver,

@@ -73,5 +73,8 @@ def settle(
 
 
 def static_equilibrium(model: Model) -> Float[Array, " 2"]:
-    """Rest state under the mean load on the drive flank, X = 1 + F̄m (κ ≈ 1)."""
-    return jnp.stack([1.0 + model.Fm, jnp.zeros_like(model.Fm)])
+    """Rest state under the mean load (κ ≈ 1): X = 1 + F̄m on the drive flank, −1 + F̄m on
+    the back flank for a negative load, and the middle of the backlash, X = 0, unloaded
+    (X = 1 would sit on the switching surface, where the first event fires at once)."""
+    x = jnp.where(model.Fm > 0, 1.0 + model.Fm, jnp.where(model.Fm < 0, model.Fm - 1.0, 0.0))
+    return jnp.stack([x, jnp.zeros_like(model.Fm)])

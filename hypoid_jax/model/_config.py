@@ -15,9 +15,12 @@ given falls back to the built-in reference set, in its canonical physical form (
 harmonics, b, ζ, F_m in N; for [model]: ζ, F̄m, harmonics). A fallback is skipped where the
 user gave any alternative input for the same quantity (inertias instead of mass, damping
 instead of zeta, Fm_bar or pinion_torque instead of mean_force). With no configuration, or a
-file holding neither table, the problem is the built-in reference set. Any other table
-(``[continuation]``, ``[study]``, ...) is passed through raw in :attr:`Problem.extra` for the
-layers that use it; unknown keys inside [gear] or [model] are errors.
+file holding neither table, the problem is the built-in reference set. The other known
+tables (:data:`LAYER_TABLES`: ``[continuation]``, ``[study]``, ``[diagram]``) are passed
+through raw in :attr:`Problem.extra` for the layers that use them. Unknown tables are errors
+(a misspelt ``[gaer]`` would otherwise compute the reference set under the user's file
+name), as are unknown keys inside [gear] or [model]. Files must be UTF-8 (TOML's rule); a
+byte that is not is reported with its line and column.
 """
 
 from __future__ import annotations
@@ -57,6 +60,9 @@ _UNITS = {"_um": ("µm", 1e6), "_mm": ("mm", 1e3)}  # suffix: (name, how many pe
 _MODEL_KEYS = {"zeta": _NUMBER, "Fm": _NUMBER, "stiffness": _HARMONICS, "ste": _HARMONICS}
 _MODEL_REQUIRED = ("zeta", "Fm")
 _BASES = ("reference",)
+LAYER_TABLES = ("continuation", "study", "diagram")
+"""Tables read by the layers above the model (passed through raw in Problem.extra)."""
+_TABLES = ("gear", "model", *LAYER_TABLES)
 
 
 class ConfigError(ValueError):
@@ -98,14 +104,33 @@ def load_problem(path: str | os.PathLike | None = None) -> Problem:
     """
     if path is None:
         return reference_problem()
+    name = os.fspath(path)
     try:
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            raw = f.read()
     except OSError as e:
-        raise ConfigError(f"config {os.fspath(path)}: cannot read: {e.strerror}") from None
+        raise ConfigError(f"config {name}: cannot read: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"config {name}: {_encoding_problem(raw, e)}") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"config {os.fspath(path)}: invalid TOML: {e}") from None
-    return problem_from_dict(data, source=os.fspath(path))
+        raise ConfigError(f"config {name}: invalid TOML: {e}") from None
+    return problem_from_dict(data, source=name)
+
+
+def _encoding_problem(raw: bytes, error: UnicodeDecodeError) -> str:
+    """Where the first non-UTF-8 byte is, and what the file probably is."""
+    before = raw[: error.start]
+    line = before.count(b"\n") + 1
+    column = error.start - (before.rfind(b"\n") + 1) + 1
+    kind = "a binary file?" if b"\0" in raw else "saved as Latin-1 or another legacy encoding?"
+    return (
+        f"not UTF-8 text (byte 0x{raw[error.start]:02x} at line {line}, column {column};"
+        f" {kind}); TOML files must be UTF-8"
+    )
 
 
 def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
@@ -116,6 +141,12 @@ def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
                 f"config: unknown top-level key {key!r}; settings belong in a table"
                 " such as [gear] or [model]"
             )
+    unknown = [k for k in data if k not in _TABLES]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], _TABLES, n=1)
+        hint = f" (did you mean [{close[0]}]?)" if close else ""
+        known = ", ".join(f"[{t}]" for t in _TABLES)
+        raise ConfigError(f"config: unknown table [{unknown[0]}]{hint}; known: {known}")
     if "gear" in data and "model" in data:
         raise ConfigError("config: give either a [gear] or a [model] table, not both")
     extra = {k: dict(v) for k, v in data.items() if k not in ("gear", "model")}

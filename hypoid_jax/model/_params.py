@@ -284,6 +284,16 @@ def gear_parameters(
     Raises:
         ValueError: naming the field and its allowed range, for any invalid or missing input.
     """
+    inertias = [
+        k
+        for k, v in dict(pinion_inertia=pinion_inertia, gear_inertia=gear_inertia).items()
+        if v is not None
+    ]
+    if mass is not None and inertias:
+        raise ValueError(
+            f"mass is given together with {' and '.join(inertias)}: give mass (kg) or the"
+            " inertias with both base radii, not both"
+        )
     if mass is None:
         parts = dict(
             pinion_inertia=pinion_inertia,

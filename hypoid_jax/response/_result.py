@@ -144,8 +144,10 @@ class FrequencyResponse:
 
     @functools.cached_property
     def _certificates(self) -> Certificates:
-        return self.certificates if self.certificates is not None else certify(
-            self.branch, self.special
+        return (
+            self.certificates
+            if self.certificates is not None
+            else certify(self.branch, self.special)
         )
 
     @property
@@ -258,9 +260,7 @@ class FrequencyResponse:
             import pandas as pd
 
             return pd.DataFrame({key: cols[key] for key in keys})
-        return [
-            {key: json_ready(cols[key][i]) for key in keys} for i in range(int(self.special.n))
-        ]
+        return [{key: json_ready(cols[key][i]) for key in keys} for i in range(int(self.special.n))]
 
     @functools.cached_property
     def _hysteresis(self) -> Hysteresis:

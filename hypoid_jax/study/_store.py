@@ -22,6 +22,8 @@ import contextlib
 import json
 import math
 import os
+import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -90,17 +92,41 @@ def write_chunk(directory: Path, result: dict, fingerprint: str) -> None:
 
 
 def done_chunks(directory: Path, fingerprint: str) -> set[int]:
-    """Numbers of the chunks finished by a run of the same study."""
+    """Numbers of the chunks finished by a run of the same study and still whole.
+
+    A chunk whose files cannot be read back completely (truncated, corrupted) is deleted
+    with a warning naming it, so that the run computes it again.
+    """
     found = set()
     for meta in sorted((directory / "chunks").glob("c*.json")):
+        npz = meta.with_suffix(".npz")
         try:
             record = json.loads(meta.read_text())
-        except (OSError, ValueError):
-            continue
-        npz = meta.with_suffix(".npz")
-        if record.get("fingerprint") == fingerprint and npz.exists():
+            if record.get("fingerprint") != fingerprint:
+                continue
+            _check_arrays(npz, record)
             found.add(int(record["index"]))
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as e:
+            warnings.warn(
+                f"study chunk {meta.with_suffix('')} is damaged ({type(e).__name__}: {e});"
+                " computing it again",
+                stacklevel=2,
+            )
+            meta.unlink(missing_ok=True)
+            npz.unlink(missing_ok=True)
     return found
+
+
+def _check_arrays(npz: Path, record: dict) -> None:
+    """Read every array of a chunk file (zip CRCs included); raise if any is missing."""
+    with np.load(npz) as data:
+        names = set(data.files)
+        for name in data.files:
+            data[name]
+    want = {f"leaf{i}" for i in range(record["leaves"])}
+    want |= {f"point_{k}" for k in POINT_COLUMNS}
+    if not want <= names:
+        raise ValueError(f"arrays missing from {npz.name}")
 
 
 def read_chunk_meta(directory: Path, index: int) -> dict:
