@@ -45,11 +45,11 @@ def add_orbit(sub, common) -> None:
     p.set_defaults(run=_run_orbit)
 
 
-def _solve_orbit(model, n_periods, shooting, transient_periods):
+def _solve_orbit(model, n_periods, shooting, transient_periods, guess=None):
     """find_orbit and measure_orbit in one compiled function (one cache entry)."""
     from ..engine import find_orbit, measure_orbit
 
-    orbit = find_orbit(model, None, n_periods, shooting, transient_periods)
+    orbit = find_orbit(model, guess, n_periods, shooting, transient_periods)
     measures = measure_orbit(model, orbit.s, n_periods, integrator=shooting.integrator)
     return orbit, measures
 
@@ -69,6 +69,15 @@ def _run_orbit(args) -> int:
     shooting = Shooting(max_steps=args.max_newton_steps)
     orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
     ok = bool(orbit.result == RESULTS.successful)
+    start = "transient"
+    if not ok and args.transient_periods > 0:
+        # A transient that has not settled (light or no damping, long beats) may leave
+        # Newton far away; the closed-form linear steady state is a second start.
+        from ..model import linear_state
+
+        retry = _orbit_solver()(model, args.period, shooting, 0, linear_state(model))
+        if retry[0].result == RESULTS.successful:
+            (orbit, m), ok, start = retry, True, "linear"
     regime = REGIME_NAMES[int(m.regime)]
     floating = ok and regime == "no_contact"
     # Stability means nothing for a point that is not an orbit; a floating orbit is neutral
@@ -79,6 +88,7 @@ def _run_orbit(args) -> int:
         "period": args.period,
         "source": problem.source,
         "result": RESULTS[orbit.result],
+        "start": start,
         "newton_steps": orbit.newton_steps,
         "defect": orbit.defect,
         "s": orbit.s,

@@ -61,6 +61,7 @@ def test_functions(
     ns = jnp.where(complex_pair, jnp.abs(mu1 * mu2) - 1.0, jnp.nan)
     bp = jnp.real((1 - mu1) * (1 - mu2))
     peak = jnp.sum(amplitude_gradient * tangent, axis=-1)
+    peak = jnp.where(measures.amplitude > PEAK_FLOOR, peak, jnp.nan)  # NaN: no sign change
     grazing = [measures.x_min - 1.0, measures.x_min + 1.0]
     subharmonic = jnp.real(measures.first_bin * jnp.conj(reference_bin))
     return jnp.stack([tangent[..., 2], pd, ns, bp, *grazing, peak, subharmonic], axis=-1)
@@ -82,6 +83,7 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
     return change.at[REJOIN].set(change[REJOIN] & real & period_doubled)
 
 
+PEAK_FLOOR = 1e-9  # amplitude (X) below this is rounding noise (no excitation): no peaks
 REJOIN_FLOOR = 1e-18  # |c_left|² below this: no subharmonic (|c| < 1e-9, noise), no rejoin
 BISECT_AFTER = 12  # Illinois iterations before the refinement falls back to bisection
 

@@ -37,7 +37,7 @@ from ..continuation import (
     run_branch,
     strobes,
 )
-from ..engine import RESULTS, Integrator, Shooting, period_map, settle
+from ..engine import RESULTS, Integrator, Shooting, period_map, settle, static_equilibrium
 from ..model import Model
 from ..response import Sweep, detect_period
 from ._chaos import _is_int, _positive, step_grid
@@ -107,7 +107,7 @@ class IsolaSearch:
 
     def box(self, model: Model) -> tuple[tuple[float, float], tuple[float, float]]:
         """((X low, X high), (X' low, X' high)) of the searched states."""
-        x0 = 1.0 + float(model.Fm)
+        x0 = float(static_equilibrium(model)[0])  # mid-backlash when unloaded (rattle)
         return (x0 - self.x_span, x0 + self.x_span), (-self.v_span, self.v_span)
 
     def initial_conditions(self, model: Model) -> np.ndarray:

@@ -21,6 +21,8 @@ import hashlib
 import json
 import os
 import socket
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -39,6 +41,9 @@ _WORKER_ENV = {
     "OPENBLAS_NUM_THREADS": "1",
     "OMP_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
+    # the pool's semaphore tracker outlives a killed parent; its "leaked semaphore" warning
+    # would be the one line on the terminal after kill -9 (the OS frees them anyway)
+    "PYTHONWARNINGS": "ignore::UserWarning:multiprocessing.resource_tracker",
 }
 _XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
@@ -87,6 +92,19 @@ def prepare_worker(cache: bool = True) -> None:
     configure_cache(enabled=cache and not env_flag("HYPOID_JAX_NO_CACHE"))
 
 
+def _pool_worker(cache: bool, parent: int) -> None:
+    """Initializer of a local pool's worker: prepare_worker, and exit as soon as the parent
+    is gone (killed): an orphan would compute on and then print a BrokenPipeError."""
+    prepare_worker(cache)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True, name="hypoid-jax-parent-watch").start()
+
+
 def _remote_chunk(task: dict, cache: bool) -> dict:
     """A chunk as a Dask task (set-up only in processes other than the client's)."""
     if tuple(task["client"]) != (socket.gethostname(), os.getpid()):
@@ -125,7 +143,7 @@ def _local_pool(tasks, workers: int, cache: bool):
 
     ctx = multiprocessing.get_context("spawn")
     with _worker_environment():
-        pool = ctx.Pool(workers, initializer=prepare_worker, initargs=(cache,))
+        pool = ctx.Pool(workers, initializer=_pool_worker, initargs=(cache, os.getpid()))
     try:
         yield from pool.imap_unordered(solve_chunk, tasks)
         pool.close()
