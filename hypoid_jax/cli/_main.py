@@ -15,6 +15,7 @@ sets EQX_ON_ERROR already.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 
@@ -44,7 +45,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hypoid-jax {args.command}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # the reader of stdout left (`| head`): stop quietly
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        # (stdout's buffer would fail again at exit: point the descriptor at /dev/null)
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except OSError as e:  # an output that could not be written after all (disk full, ...)
         where = f" {e.filename}" if e.filename else ""

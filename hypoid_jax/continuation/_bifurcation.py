@@ -83,7 +83,7 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
     return change.at[REJOIN].set(change[REJOIN] & real & period_doubled)
 
 
-PEAK_FLOOR = 1e-9  # amplitude (X) below this is rounding noise (no excitation): no peaks
+PEAK_FLOOR = 1e-6  # amplitude (X) below this is Newton noise (no excitation): no peaks
 REJOIN_FLOOR = 1e-18  # |c_left|² below this: no subharmonic (|c| < 1e-9, noise), no rejoin
 BISECT_AFTER = 12  # Illinois iterations before the refinement falls back to bisection
 

@@ -181,6 +181,7 @@ def test_newton_failure_still_prints_json_and_exits_1():
     assert code == 1
     assert record["result"] != "successful"
     assert record["newton_steps"] == 1
+    assert record["stable"] is None  # the stability of a point that is not an orbit
 
 
 # -- argument and config errors --------------------------------------------------------

@@ -20,6 +20,7 @@ Slow tests (-m slow): the full cascade (periods 2, 4, 8) on ω̄ ∈ [1.1, 1.9] 
 chaotic attractor at ω̄ = 1.5.
 """
 
+import dataclasses
 import json
 import math
 
@@ -543,3 +544,26 @@ def test_default_reference_diagram_finds_every_isola():
         assert want.converged and want.stable
         np.testing.assert_allclose(a.s, want.s, rtol=0, atol=1e-7)
     assert all(a.branch is not None for a in d.attractors if a.periodic and a.stable)
+
+
+@pytest.mark.slow
+def test_unloaded_rattle_diagram_finds_its_period_two_isola():
+    """No load, STE 30 µm over a 20 µm half backlash (gear rattle): the double-sided P1
+    branch and a P2 isola (found by the default search box, centred mid-backlash); every
+    point checked is a period-2 orbit of the SciPy code."""
+    from hypoid_jax import reference as ref
+
+    gear = dataclasses.replace(
+        hj.reference_gear(), mean_force=0.0, ste_amplitude=np.array([30e-6, 2e-6])
+    )
+    d = hj.bifurcation_diagram(gear, 1.4, 1.8, max_period=2, chaos=None, progress=False)
+    assert d.branches[0].end == "left the range"
+    isola = [b for b in d.branches if b.name.startswith("isola-P2")]
+    assert len(isola) == 1 and isola[0].end == "closed on itself"
+    u = isola[0].points()
+    assert (u[:, 2].min(), u[:, 2].max()) == pytest.approx((1.4447, 1.7378), abs=1e-3)
+    for row in u[:: max(1, len(u) // 6)]:
+        truth = ref.shoot(ref.params_of(gear.to_model(float(row[2]))), row[:2], n_periods=2)
+        assert truth.converged and truth.iterations <= 2
+        np.testing.assert_allclose(row[:2], truth.s, atol=1e-8)
+    assert all(a.branch is not None for a in d.attractors if a.periodic)

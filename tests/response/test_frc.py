@@ -484,3 +484,53 @@ def test_reference_curve_special_points():
     ]
     assert h.band == pytest.approx((0.5251, 0.8025), abs=2e-4)
     assert dataclasses.asdict(h)  # a plain dataclass
+
+
+# -- damaged inputs and zero values -------------------------------------------------------
+
+
+def test_truncated_checkpoint_is_refused_by_name_and_kept(tmp_path):
+    path = tmp_path / "run.ckpt"
+    buffer = io.BytesIO()
+    np.savez(buffer, fingerprint=np.asarray("x"), leaf0=np.arange(1000.0))
+    path.write_bytes(buffer.getvalue()[:600])
+    with pytest.raises(ValueError, match=f"checkpoint {path}: not a readable checkpoint"):
+        run(checkpoint=path)
+    assert path.stat().st_size == 600
+
+
+def test_no_excitation_gives_a_flat_curve_without_peaks():
+    """Zero-amplitude harmonics (legal values): the static deflection at every ω̄."""
+    flat = dataclasses.replace(
+        hj.reference_gear(),
+        stiffness_ratio=np.zeros(1),
+        ste_amplitude=np.zeros(2),
+    )
+    response = run(system=flat)
+    assert response.ok
+    frame = response.to_dataframe()
+    assert frame["amplitude"].abs().max() < 1e-9 and frame["stable"].all()  # Newton noise
+    assert response.special_points_table() == []
+
+
+def rattle_gear():
+    """No load, an STE (30 µm) larger than the backlash: double-sided impacts."""
+    ste = np.array([30e-6, 2e-6])
+    return dataclasses.replace(hj.reference_gear(), mean_force=0.0, ste_amplitude=ste)
+
+
+def test_unloaded_rattle_curve_matches_the_scipy_code():
+    from hypoid_jax import reference as ref
+
+    response = run(system=rattle_gear(), w_min=0.45, w_max=0.6)
+    assert response.ok
+    frame = response.to_dataframe()
+    assert (frame["regime"] == "double_sided").all()
+    assert frame["dynamic_factor"].isna().all()  # F_m = 0: undefined, not ±inf
+    branch = response.branch
+    for i in range(0, int(branch.n), 7):
+        model = rattle_gear().to_model(float(branch.u[i, 2]))
+        truth = ref.shoot(ref.params_of(model), np.asarray(branch.u[i, :2]))
+        assert truth.converged and truth.iterations <= 2, i
+        np.testing.assert_allclose(branch.u[i, :2], truth.s, atol=1e-8)
+        assert bool(branch.stable[i]) == truth.stable

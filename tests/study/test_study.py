@@ -258,6 +258,28 @@ def test_interrupted_study_resumes_and_loses_nothing(reference, tmp_path):
         _run(_study(parameters={"zeta": [0.04]}), tmp_path)
 
 
+@pytest.mark.parametrize("damage", ["truncated npz", "truncated json", "empty npz"])
+def test_damaged_chunk_is_recomputed_with_a_warning(reference, tmp_path, damage):
+    import shutil
+
+    _, uninterrupted = reference
+    out = tmp_path / "copy"
+    shutil.copytree(uninterrupted.directory, out)
+    for table in ("summary.csv", "special_points.csv", "branches.nc"):
+        (out / table).unlink()
+    npz, meta = out / "chunks" / "c00001.npz", out / "chunks" / "c00001.json"
+    victim = meta if damage == "truncated json" else npz
+    data = victim.read_bytes()
+    victim.write_bytes(b"" if damage == "empty npz" else data[: len(data) // 2])
+    again = []
+    with pytest.warns(UserWarning, match=r"study chunk .*c00001 is damaged"):
+        resumed = _run(_study(), out, on_chunk=lambda info: again.append(info["index"]))
+    assert again == [1]
+    pd.testing.assert_frame_equal(resumed.summary, uninterrupted.summary)
+    for i in range(3):
+        _same_branch(resumed.branch(i), uninterrupted.branch(i), atol=0.0)
+
+
 def test_dask_cluster_gives_the_local_results(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     _, local = reference
