@@ -36,6 +36,13 @@ def test_second_process_uses_the_exported_module(tmp_path):
     assert first.shape == second.shape and first.size > 3
     for name in ("w", "amplitude", "x_max", "x_min"):
         np.testing.assert_array_equal(first[name], second[name])
+    # A damaged entry (truncated: a full disk, a killed writer) is exported anew, not used.
+    size = exported[0].stat().st_size
+    exported[0].write_bytes(exported[0].read_bytes()[: size // 3])
+    third = _run(tmp_path / "c", env)
+    assert exported[0].stat().st_size == size
+    for name in ("w", "amplitude", "x_max", "x_min"):
+        np.testing.assert_array_equal(first[name], third[name])
 
 
 def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
