@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import socket
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -138,11 +139,39 @@ def _in_process(tasks):
         yield solve_chunk(task)
 
 
+@contextlib.contextmanager
+def _caller_script_hidden():
+    """While workers start: spawn would have each of them re-run the caller's script (as
+    ``__mp_main__``), and a script without an ``if __name__ == "__main__":`` guard would
+    start the study again in every worker, which dies and is replaced, forever. The
+    workers need nothing from that script (their tasks are this package's functions and
+    arrays), so multiprocessing is shown a main module without a file or spec."""
+    main = sys.modules.get("__main__")
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in vars(main)}
+    try:
+        for k in saved:
+            setattr(main, k, None) if k == "__spec__" else delattr(main, k)
+        yield
+    finally:
+        for k, v in saved.items():
+            setattr(main, k, v)
+
+
+def _not_in_a_starting_worker() -> None:
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError(
+            "run_study was called while a worker process was importing your script: put"
+            ' the study under `if __name__ == "__main__":`, or use workers=1'
+        )
+
+
 def _local_pool(tasks, workers: int, cache: bool):
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
-    with _worker_environment():
+    with _worker_environment(), _caller_script_hidden():
         pool = ctx.Pool(workers, initializer=_pool_worker, initargs=(cache, os.getpid()))
     try:
         yield from pool.imap_unordered(solve_chunk, tasks)
@@ -217,6 +246,7 @@ def run_study(
     """
     from ._result import StudyResult
 
+    _not_in_a_starting_worker()
     if not isinstance(study, Study):
         raise TypeError(f"run_study needs a Study, got {type(study).__name__}")
     for name, value in (("workers", workers), ("chunk_size", chunk_size)):
