@@ -25,6 +25,7 @@ from .engine import (
     Orbit,
     Shooting,
     Transient,
+    configure_cache,
     contact_regime,
     find_orbit,
     floquet_multipliers,

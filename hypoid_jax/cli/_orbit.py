@@ -4,6 +4,7 @@ shooting), printed as JSON with its measures in non-dimensional and physical uni
 from __future__ import annotations
 
 import functools
+import sys
 
 from ._common import int_at_least, physical_fields, positive_float, problem_from_args, write_json
 
@@ -42,6 +43,9 @@ def add_orbit(sub, common) -> None:
         metavar="K",
         help="Newton iteration cap (default 30)",
     )
+    p.add_argument(
+        "--no-progress", action="store_true", help="no running clock on stderr (a terminal only)"
+    )
     p.set_defaults(run=_run_orbit)
 
 
@@ -62,12 +66,15 @@ def _orbit_solver():
 
 
 def _run_orbit(args) -> int:
+    from ..continuation import busy
     from ..engine import REGIME_NAMES, RESULTS, Shooting
 
     problem = problem_from_args(args)
     model = problem.model(args.w)
     shooting = Shooting(max_steps=args.max_newton_steps)
-    orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
+    clock = not args.no_progress and sys.stderr.isatty()
+    with busy("orbit: transient and Newton (the first run compiles)", clock):
+        orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
     ok = bool(orbit.result == RESULTS.successful)
     start = "transient"
     if not ok and args.transient_periods > 0:

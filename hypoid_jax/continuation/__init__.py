@@ -36,6 +36,7 @@ from ._driver import DEFAULT_CHUNK, FrequencyResponseError, run_continuation
 from ._evaluation import tangent
 from ._joining import merge_opposite
 from ._loop import advance, continue_orbit, init
+from ._progress import busy, progress_bar
 from ._settings import (
     Continuation,
     ContinuationSettingError,

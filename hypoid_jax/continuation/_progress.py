@@ -1,16 +1,65 @@
-"""A progress bar over the range of the continued parameter, outside the compiled loop."""
+"""Progress shown outside the compiled code: bars whose clock keeps running while JAX
+compiles (a first call can spend most of its time there), a widget in Jupyter.
+
+`progress_bar` is tqdm.auto without its warning: a notebook widget where ipywidgets is
+installed (a dependency), else plain text on stderr. A daemon thread refreshes each bar
+twice a second, since the thread that would update it is inside a compile or a long call.
+"""
+
+import contextlib
+import threading
+import warnings
+
+TICK_S = 0.5
+
+
+def progress_bar(**kwargs):
+    """A tqdm bar (widget in Jupyter) whose elapsed time moves on its own until closed."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # tqdm's "IProgress not found": fall back quietly
+        from tqdm.auto import tqdm
+
+        bar = tqdm(**kwargs)
+    stop = threading.Event()
+
+    def tick():
+        while not stop.wait(TICK_S):
+            with contextlib.suppress(Exception):  # a bar closed meanwhile
+                bar.refresh()
+
+    threading.Thread(target=tick, daemon=True, name="hypoid-jax-progress").start()
+    close = bar.close
+
+    def close_and_stop():
+        stop.set()
+        close()
+
+    bar.close = close_and_stop
+    return bar
+
+
+@contextlib.contextmanager
+def busy(description: str, enabled: bool = True):
+    """A running clock with `description` for work of unknown length (compiling, a
+    gradient): nothing is silent for tens of seconds."""
+    if not enabled:
+        yield
+        return
+    bar = progress_bar(total=None, desc=description, bar_format="{desc} [{elapsed}]")
+    try:
+        yield
+    finally:
+        bar.close()
 
 
 class Progress:
-    """A tqdm bar over the range of the continued parameter, outside the compiled loop."""
+    """A bar over the range of the continued parameter, outside the compiled loop."""
 
     def __init__(self, lo: float, hi: float, name: str, enabled: bool):
         self.lo, self.span, self.name, self.best = lo, hi - lo, name, 0.0
         self.bar = None
         if enabled:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(
+            self.bar = progress_bar(
                 total=1000,
                 desc="frequency response: starting (the first run compiles)",
                 bar_format="{desc} {percentage:3.0f}%|{bar}| [{elapsed}]",

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..continuation import FOLD, PEAK, Branch, Continuation
+from ..continuation import FOLD, PEAK, Branch, Continuation, busy
 from ..model import GearParameters
 from ..response import FrequencyResponse, frequency_response
 from ._results import DesignSensitivity, FoldGradient, SensitivityError
@@ -301,8 +301,10 @@ def design_sensitivity(
         system, response, w_range, continuation, n_periods, start, progress
     )
     k = select_peak(response, near)
-    r = _peak(gear, response.special.u[k], response.branch.n_periods, response.continuation)
-    return _result(gear, response, k, r, folds)
+    what = "peak and fold gradients" if folds else "peak gradients"
+    with busy(f"sensitivity: {what} (the first run compiles)", progress):
+        r = _peak(gear, response.special.u[k], response.branch.n_periods, response.continuation)
+        return _result(gear, response, k, r, folds)
 
 
 def _unstack(gears) -> list[GearParameters]:

@@ -17,7 +17,15 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from ._compile_cache import cache_dir, configure_cache, env_flag, errors_as_nan  # noqa: E402
+from ._compile_cache import (  # noqa: E402
+    cache_dir,
+    configure_cache,
+    default_cache,
+    env_flag,
+    errors_as_nan,
+)
+
+default_cache()
 from ._exported import exported  # noqa: E402
 from ._flow import (  # noqa: E402
     Flow,

@@ -1,9 +1,12 @@
 """JAX's persistent compilation cache, and the equinox error mode that lets it work.
 
 The cache lives in ``$XDG_CACHE_HOME/hypoid_jax/jax`` (else ``~/.cache/hypoid_jax/jax``).
-It refuses functions holding host callbacks, which equinox's runtime checks insert, so
-:func:`errors_as_nan` switches those checks to NaN mode (``EQX_ON_ERROR=nan``) unless the
-environment sets EQX_ON_ERROR already.
+Importing the package switches it on (:func:`default_cache`), so that a new Jupyter kernel
+or script loads what an earlier process compiled, unless ``HYPOID_JAX_NO_CACHE=1`` or a
+cache directory is already configured (``JAX_COMPILATION_CACHE_DIR`` or jax.config: that
+one is kept); ``hj.configure_cache(False)`` turns it off. The CLI additionally switches
+equinox's runtime checks to NaN mode (:func:`errors_as_nan`: host callbacks, which "raise"
+mode inserts, would keep a function out of the cache); the library leaves that mode alone.
 """
 
 import os
@@ -37,6 +40,8 @@ def cache_dir() -> Path:
 
 
 def configure_cache(enabled: bool) -> None:
+    """Switch JAX's persistent compilation cache (and with it the export cache) on, in
+    :func:`cache_dir`, or off, for the whole process."""
     import jax
 
     jax.config.update("jax_enable_compilation_cache", enabled)
@@ -44,3 +49,13 @@ def configure_cache(enabled: bool) -> None:
         jax.config.update("jax_compilation_cache_dir", str(cache_dir()))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def default_cache() -> None:
+    """The package's default at import: the cache on, unless switched off by the
+    environment or already pointed somewhere by the user."""
+    import jax
+
+    if env_flag("HYPOID_JAX_NO_CACHE") or jax.config.jax_compilation_cache_dir:
+        return
+    configure_cache(True)

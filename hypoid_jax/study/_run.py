@@ -304,9 +304,9 @@ def run_study(
 def _bar(enabled: bool, total: int, initial: int, n_sets: int):
     if not enabled:
         return None
-    from tqdm.auto import tqdm
+    from ..continuation import progress_bar
 
-    return tqdm(
+    return progress_bar(
         total=total,
         initial=initial,
         unit="chunk",

@@ -1,5 +1,6 @@
 """The export cache: a second process reuses the serialized module and gets the same curve."""
 
+import json
 import os
 import subprocess
 import sys
@@ -96,3 +97,44 @@ def test_the_cache_key_covers_every_wing():
 
     names = {p.relative_to(p.parents[1]).as_posix() for p in package_sources()}
     assert {"continuation/_loop.py", "model/_params.py", "engine/_flow.py"} <= names
+
+
+LIBRARY_SCRIPT = """
+import collections, json
+from jax._src import monitoring
+events = collections.Counter()
+monitoring.register_event_listener(lambda event, **_: events.update([event]))
+import jax
+import hypoid_jax as hj
+response = hj.frequency_response(hj.reference_gear(), 0.9, 1.05, progress=False)
+print(json.dumps({"misses": events["/jax/compilation_cache/cache_misses"],
+                  "hits": events["/jax/compilation_cache/cache_hits"],
+                  "cache_dir": jax.config.jax_compilation_cache_dir,
+                  "n": int(response.branch.n)}))
+"""
+
+
+def test_the_library_reuses_the_user_cache_in_a_fresh_process(tmp_path):
+    """No CLI, no setting: importing hypoid_jax switches the persistent cache on in the user
+    cache directory, so a second process (a new Jupyter kernel) compiles nothing."""
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith("JAX_") and k not in ("HYPOID_JAX_NO_CACHE", "EQX_ON_ERROR")
+    }
+    env["XDG_CACHE_HOME"] = str(tmp_path)
+
+    def run():
+        done = subprocess.run(
+            [sys.executable, "-c", LIBRARY_SCRIPT], env=env, capture_output=True, text=True
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    first, second = run(), run()
+    assert first["cache_dir"] == str(tmp_path / "hypoid_jax" / "jax")
+    assert first["misses"] > 0 and second["misses"] == 0 < second["hits"], (first, second)
+    assert first["n"] == second["n"] > 3
+    env["HYPOID_JAX_NO_CACHE"] = "1"
+    third = run()
+    assert third["cache_dir"] is None and third["hits"] == 0
