@@ -61,19 +61,23 @@ def common_options() -> argparse.ArgumentParser:
 
 
 def add_frequency_range(p) -> None:
-    """The --w-min / --w-max arguments shared by the curve-based commands."""
-    p.add_argument(
-        "--w-min",
-        type=positive_float,
-        metavar="A",
-        help="low end of the ω̄ range (default: [continuation].w_min, else 0.2)",
-    )
-    p.add_argument(
-        "--w-max",
-        type=positive_float,
-        metavar="B",
-        help="high end of the ω̄ range (default: [continuation].w_max, else 2.0)",
-    )
+    """The range arguments of the curve-based commands: each end as ω̄ or as pinion rpm."""
+    for end, default in (("min", 0.2), ("max", 2.0)):
+        which = "low" if end == "min" else "high"
+        group = p.add_mutually_exclusive_group()
+        group.add_argument(
+            f"--w-{end}",
+            type=positive_float,
+            metavar="W",
+            help=f"{which} end of the ω̄ range (default: [continuation].w_{end} or"
+            f" rpm_{end}, else {default})",
+        )
+        group.add_argument(
+            f"--rpm-{end}",
+            type=positive_float,
+            metavar="RPM",
+            help=f"{which} end of the range as pinion speed (rpm; needs a [gear] table)",
+        )
 
 
 def problem_from_args(args):
@@ -155,19 +159,22 @@ def write_json(record: dict, stream=None) -> None:
 
 
 def range_and_continuation(problem, args):
-    """(Continuation, w_min, w_max) from the config's [continuation] table and the
-    --w-min/--w-max arguments (the arguments win); ConfigError naming the key if bad."""
+    """(Continuation, w_min, w_max) from the config's [continuation] table and the range
+    arguments (--w-min or --rpm-min, ...: the arguments win); ConfigError if bad."""
     from ..continuation import (
-        DEFAULT_RANGE,
         ContinuationSettingError,
         continuation_table,
+        frequency_range,
         make_continuation,
     )
     from ..model import ConfigError
 
     settings, bounds = continuation_table(problem.extra.get("continuation", {}))
-    w_min = args.w_min if args.w_min is not None else bounds.get("w_min", DEFAULT_RANGE[0])
-    w_max = args.w_max if args.w_max is not None else bounds.get("w_max", DEFAULT_RANGE[1])
+    for end in ("min", "max"):  # an end given on the command line replaces the config's
+        cli = {k: getattr(args, k) for k in (f"w_{end}", f"rpm_{end}")}
+        if any(v is not None for v in cli.values()):
+            bounds.update(cli)
+    w_min, w_max = frequency_range(bounds, problem.gear)
     if not (w_min > 0 and w_min < w_max):
         raise ConfigError(f"need 0 < w_min < w_max, got w_min={w_min:g}, w_max={w_max:g}")
     try:

@@ -15,7 +15,7 @@ gradients in physical units need a physical gear set).
 
 from __future__ import annotations
 
-from ._common import positive_float, range_and_continuation
+from ._common import add_frequency_range, positive_float, range_and_continuation
 
 UNITS = (
     "gradient: d(peak_amplitude_um)/d(parameter) per the unit in the parameter's name;"
@@ -57,8 +57,7 @@ def add_sensitivity(sub, common) -> None:
         metavar="W",
         help="use the peak nearest to ω̄ = W (default: the largest)",
     )
-    p.add_argument("--w-min", type=positive_float, metavar="A", help="low end of the ω̄ range")
-    p.add_argument("--w-max", type=positive_float, metavar="B", help="high end of the ω̄ range")
+    add_frequency_range(p)
     p.add_argument("--no-folds", action="store_true", help="skip the fold gradients")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(run=run_sensitivity)

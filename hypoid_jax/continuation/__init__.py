@@ -31,7 +31,7 @@ from ._branch_switching import (
 from ._certificate import Certificates, certify
 from ._checkpoint import fingerprint
 from ._compiled import quiet_padding, state_shape
-from ._config_table import DEFAULT_RANGE, continuation_table
+from ._config_table import DEFAULT_RANGE, continuation_table, frequency_range
 from ._driver import DEFAULT_CHUNK, FrequencyResponseError, run_continuation
 from ._evaluation import tangent
 from ._joining import merge_opposite

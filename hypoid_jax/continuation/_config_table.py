@@ -11,9 +11,9 @@ from ..model import ConfigError
 from ._settings import Continuation
 
 DEFAULT_RANGE = (0.2, 2.0)
-_RANGE_KEYS = ("w_min", "w_max")
+_RANGE_KEYS = ("w_min", "w_max", "rpm_min", "rpm_max")
 _NOT_SETTABLE = {
-    "bounds": "set the range with w_min / w_max (or --w-min / --w-max)",
+    "bounds": "set the range with w_min / w_max or rpm_min / rpm_max (or --w-min, --rpm-min, ...)",
     "parameter": "frc continues the frequency ratio ω̄ only",
     "integrator": "integrator settings are not configurable here",
 }
@@ -44,3 +44,30 @@ def continuation_table(table: Mapping) -> tuple[dict, dict]:
             raise ConfigError(f"{where}: must be a finite number, got {value!r}")
         (bounds if key in _RANGE_KEYS else settings)[key] = value
     return settings, bounds
+
+
+def frequency_range(bounds: Mapping, gear=None) -> tuple[float, float]:
+    """(ω̄_min, ω̄_max) from range keys: each end as ``w_*`` (ω̄) or ``rpm_*`` (pinion rpm,
+    converted with the gear set's ω_n and Z_p), the default where neither is given.
+
+    Raises:
+        ConfigError: both forms for one end, or rpm without a physical gear set.
+    """
+    ends = []
+    for end, default in zip(("min", "max"), DEFAULT_RANGE, strict=True):
+        w_key, rpm_key = f"w_{end}", f"rpm_{end}"
+        given = [k for k in (w_key, rpm_key) if bounds.get(k) is not None]
+        if len(given) == 2:
+            raise ConfigError(f"give {w_key} or {rpm_key}, not both")
+        if not given:
+            ends.append(float(default))
+        elif given[0] == w_key:
+            ends.append(float(bounds[w_key]))
+        elif gear is None:
+            raise ConfigError(
+                f"{rpm_key} needs a physical [gear] table (pinion rpm to ω̄ takes ω_n and the"
+                " pinion tooth count); give w_min / w_max for a [model] table"
+            )
+        else:
+            ends.append(float(gear.w_from_rpm(float(bounds[rpm_key]))))
+    return ends[0], ends[1]

@@ -78,6 +78,8 @@ class Study:
         table: instead of `parameters`, explicit sets: a DataFrame, a mapping of
             columns, or a list of {name: value} rows (one set per row).
         w_min, w_max: the ω̄ range of every curve (each starts at w_min).
+        rpm: instead, the range as (low, high) pinion rpm, for a physical base; every set
+            must then share one rpm ↔ ω̄ scale (ω_n and Z_p: vary no mass or stiffness).
         continuation: a Continuation or a dict of its settings (ds, ds_max, capacity, ...),
             shared by every set; the range comes from w_min/w_max.
         n_periods: continue period-n orbits.
@@ -95,6 +97,7 @@ class Study:
     w_max: float = 2.0
     continuation: Continuation | Mapping | None = None
     n_periods: int = 1
+    rpm: tuple[float, float] | None = None
 
     def __post_init__(self):
         base = _base_system(self.base)
@@ -106,18 +109,6 @@ class Study:
         n = self.n_periods
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise StudyError(None, f"n_periods must be an integer >= 1, got {n!r}")
-        from ..continuation import ContinuationSettingError, make_continuation
-
-        try:
-            cont = make_continuation(self.continuation, self.w_min, self.w_max)
-        except ContinuationSettingError as e:
-            raise StudyError(None, str(e)) from None
-        except ValueError as e:
-            raise StudyError(None, str(e)) from None
-        # The curves run batched (vmap), where every kind of evaluation in use would run at
-        # every iteration: no chord updates, no lazy measures.
-        cont = dataclasses.replace(cont, lazy_measures=False, chord_newton=False)
-        object.__setattr__(self, "_cont", cont)
         if self.table is not None:
             keys, rows = _table_rows(self.table)
         else:
@@ -134,9 +125,47 @@ class Study:
             except ValueError as e:
                 where = ", ".join(f"{p.key}={v:g}" for p, v in zip(params, row, strict=True))
                 raise StudyError(None, f"set {i} ({where}) is not valid: {e}") from None
+        if self.rpm is not None:
+            self._range_from_rpm(base, systems)
+        from ..continuation import ContinuationSettingError, make_continuation
+
+        try:
+            cont = make_continuation(self.continuation, self.w_min, self.w_max)
+        except ContinuationSettingError as e:
+            raise StudyError(None, str(e)) from None
+        except ValueError as e:
+            raise StudyError(None, str(e)) from None
+        # The curves run batched (vmap), where every kind of evaluation in use would run at
+        # every iteration: no chord updates, no lazy measures.
+        cont = dataclasses.replace(cont, lazy_measures=False, chord_newton=False)
+        object.__setattr__(self, "_cont", cont)
         object.__setattr__(self, "_params", tuple(params))
         object.__setattr__(self, "_values", np.asarray(values, dtype=float))
         object.__setattr__(self, "_systems", tuple(systems))
+
+    def _range_from_rpm(self, base, systems) -> None:
+        """Set w_min/w_max from `rpm`, the same for every set (StudyError otherwise)."""
+        from ..model import GearParameters
+
+        if not isinstance(base, GearParameters):
+            raise StudyError("rpm", "needs a physical base (a [gear] table or GearParameters)")
+        if (self.w_min, self.w_max) != (0.2, 2.0):
+            raise StudyError("rpm", "give the range as w_min/w_max or as rpm, not both")
+        try:
+            lo, hi = (float(r) for r in self.rpm)
+        except (TypeError, ValueError):
+            raise StudyError("rpm", f"must be (low, high) in rpm, got {self.rpm!r}") from None
+        if not (0 < lo < hi < math.inf):
+            raise StudyError("rpm", f"needs 0 < low < high, got {self.rpm!r}")
+        scale = [float(g.w_from_rpm(1.0)) for g in systems]
+        if max(scale) > min(scale) * (1 + 1e-12):
+            raise StudyError(
+                "rpm",
+                "the sets have different rpm-to-ω̄ scales (a varied mass, stiffness or tooth"
+                " count): give the range as w_min/w_max instead",
+            )
+        object.__setattr__(self, "w_min", lo * scale[0])
+        object.__setattr__(self, "w_max", hi * scale[0])
 
     # -- constructors -----------------------------------------------------------------
     @classmethod
@@ -181,7 +210,7 @@ class Study:
             ConfigError: a bad file, a bad [continuation] table, or a bad [study] entry
                 (the message names the key).
         """
-        from ..continuation import DEFAULT_RANGE, continuation_table
+        from ..continuation import continuation_table, frequency_range
         from ..model import ConfigError, load_problem
 
         problem = load_problem(path)
@@ -193,8 +222,7 @@ class Study:
                 problem.extra["study"],
                 root=Path(path).parent,
                 base=problem,
-                w_min=bounds.get("w_min", DEFAULT_RANGE[0]),
-                w_max=bounds.get("w_max", DEFAULT_RANGE[1]),
+                **_range_keywords(bounds, frequency_range),
                 continuation=settings,
             )
         except StudyError as e:
@@ -327,3 +355,17 @@ def _number(v):
     if isinstance(v, float) and math.isnan(v):
         return v  # check_value reports it with the key
     return v
+
+
+def _range_keywords(bounds, frequency_range) -> dict:
+    """Study keywords of a [continuation] range: rpm=(a, b) when given in rpm (a pair, so
+    that every set is checked to share the scale), else w_min/w_max."""
+    from ..model import ConfigError
+
+    rpm = [bounds.get(k) for k in ("rpm_min", "rpm_max")]
+    if all(r is None for r in rpm):
+        w_min, w_max = frequency_range(bounds)
+        return {"w_min": w_min, "w_max": w_max}
+    if None in rpm or any(k in bounds for k in ("w_min", "w_max")):
+        raise ConfigError("config [continuation]: a study range is w_min/w_max or rpm_min/rpm_max")
+    return {"rpm": tuple(rpm)}

@@ -534,3 +534,43 @@ def test_unloaded_rattle_curve_matches_the_scipy_code():
         assert truth.converged and truth.iterations <= 2, i
         np.testing.assert_allclose(branch.u[i, :2], truth.s, atol=1e-8)
         assert bool(branch.stable[i]) == truth.stable
+
+
+# -- the range in pinion rpm ----------------------------------------------------------------
+
+
+def test_cli_rpm_range_gives_the_curve_of_the_same_w_range(tmp_path):
+    gear = hj.reference_gear()
+    lo, hi = (float(gear.pinion_rpm(w)) for w in (W_MIN, W_MAX))
+    config = tmp_path / "rpm.toml"
+    config.write_text(f"[continuation]\nrpm_min = {lo!r}\nrpm_max = {hi!r}\n")
+    runs = {
+        "w": ["--w-min", str(W_MIN), "--w-max", str(W_MAX)],
+        "rpm": ["--rpm-min", repr(lo), "--rpm-max", repr(hi)],
+        "config": ["--config", str(config)],
+        "mixed": ["--w-min", str(W_MIN), "--config", str(config)],  # the argument wins
+    }
+    frames = {}
+    for name, argv in runs.items():
+        out = tmp_path / name
+        code, stdout, stderr = cli_run("frc", *argv, "--out", str(out), "--no-progress")
+        assert code == 0, stderr
+        frames[name] = pd.read_csv(out / "branch.csv")
+    assert frames["w"]["rpm"].iloc[0] == pytest.approx(lo, rel=1e-12)
+    for name in ("rpm", "config", "mixed"):
+        pd.testing.assert_frame_equal(frames[name], frames["w"], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--w-min", "0.9", "--rpm-min", "50000"], "not allowed with argument"),
+        (["--config", "MODEL", "--rpm-max", "60000"], "rpm_max needs a physical [gear] table"),
+    ],
+)
+def test_cli_rpm_range_errors(tmp_path, argv, needle):
+    model = tmp_path / "model.toml"
+    model.write_text("[model]\nzeta = 0.05\nFm = 0.3\n")
+    argv = [str(model) if a == "MODEL" else a for a in argv]
+    code, stdout, stderr = cli_run("frc", *argv, "--out", str(tmp_path / "o"))
+    assert code == 2 and stdout == "" and needle in stderr and stderr.count("\n") == 1

@@ -280,6 +280,32 @@ def test_damaged_chunk_is_recomputed_with_a_warning(reference, tmp_path, damage)
         _same_branch(resumed.branch(i), uninterrupted.branch(i), atol=0.0)
 
 
+def test_rpm_range_gives_the_study_of_the_same_w_range(reference, tmp_path):
+    _, by_w = reference
+    gear = hj.reference_gear()
+    rpm = tuple(float(gear.pinion_rpm(w)) for w in W)
+    study = _study(w_min=0.2, w_max=2.0, rpm=rpm)
+    assert (study.w_min, study.w_max) == pytest.approx(W, rel=1e-12)
+    by_rpm = _run(study, tmp_path)
+    pd.testing.assert_frame_equal(by_rpm.summary, by_w.summary, rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"parameters": {"mass": [0.04, 0.05]}}, "different rpm-to-ω̄ scales"),
+        ({"base": hj.reference_gear().to_model(1.0), "parameters": {"Fm": [0.3]}},
+         "needs a physical base"),
+        ({"w_min": 1.0}, "not both"),
+        ({"rpm": (7e4, 6e4)}, "0 < low < high"),
+    ],
+)  # fmt: skip
+def test_rpm_range_errors(kwargs, message):
+    kwargs = {"rpm": (6e4, 7e4), "w_min": 0.2, "w_max": 2.0, **kwargs}
+    with pytest.raises(hj.StudyError, match=message):
+        _study(**kwargs)
+
+
 def test_dask_cluster_gives_the_local_results(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     _, local = reference
