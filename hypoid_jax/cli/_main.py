@@ -61,7 +61,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
     parser = Parser(prog="hypoid-jax", description="Periodic vibration of a hypoid gear pair.")
+    parser.add_argument("--version", action="version", version=f"hypoid-jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     common = common_options()
     for add in _COMMANDS:

@@ -7,7 +7,7 @@ one nearest ``--near``), and prints its value and location with their exact grad
 every fold's frequency with its gradients.
 
 Gradient keys name the parameter and its unit (``half_backlash_um``: µm of peak amplitude
-per µm of half backlash; ``mean_force_N``: per N; see hypoid_jax.model._named_parameters).
+per µm of half backlash; ``mean_force``: per N; see hypoid_jax.model._named_parameters).
 Exit status: 0 success; 1 no usable peak, or no orbit at the range start (the JSON is still
 written, with ``result`` saying why); 2 bad arguments or config (e.g. a [model]-only config:
 gradients in physical units need a physical gear set).

@@ -86,4 +86,6 @@ def run_study_command(args) -> int:
     if len(failed):
         print(f"{len(failed)} set(s) did not reach the end of the range: see 'result'")
     print(f"Wrote {result.directory}/summary.csv, special_points.csv, branches.nc")
+    if not (result.directory / "summary.parquet").exists():
+        print("(no summary.parquet: that needs pyarrow, pip install pyarrow)")
     return 0 if len(failed) == 0 else 1

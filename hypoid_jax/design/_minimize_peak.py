@@ -4,7 +4,7 @@
 amplitude of the frequency-response curve, with the exact gradient of
 :func:`hypoid_jax.design._design.design_sensitivity`; every evaluation re-runs the curve (the value
 and the gradient of one point come from one curve). The design variables are named
-parameters (:mod:`hypoid_jax.model._named_parameters`, e.g. ``half_backlash_um``, ``mean_force_N``)
+parameters (:mod:`hypoid_jax.model._named_parameters`, e.g. ``half_backlash_um``, ``mean_force``)
 and are scaled to [0, 1] by their bounds, so that variables in µm and in N are comparable.
 
 The objective is the peak of the computed curve: the largest-amplitude peak (or the one
@@ -72,7 +72,7 @@ def minimize_peak(
     Args:
         gear: the starting parameters (values outside the bounds are clipped into them).
         bounds: {name: (low, high)} in the named units, e.g.
-            ``{"half_backlash_um": (10, 40), "mean_force_N": (1000, 2500)}``.
+            ``{"half_backlash_um": (10, 40), "mean_force": (1000, 2500)}``.
         near, w_range, continuation, n_periods, start: as for design_sensitivity (every
             evaluation computes its own curve with them).
         maxiter: iteration cap of L-BFGS-B (each iteration needs one or a few curves).

@@ -236,7 +236,12 @@ class Diagram:
             wr = r["w_range"]
             span = f"{wr[0]:.4f}–{wr[1]:.4f}" if wr else "-"
             worst = r["regimes"][-1] if r["regimes"] else "-"
-            contact = {"no_impact": "no loss", "single_sided": "loss", "double_sided": "back flank"}
+            contact = {
+                "no_impact": "no loss",
+                "single_sided": "loss",
+                "double_sided": "back flank",
+                "no_contact": "none (floats)",
+            }
             lines.append(
                 f"  {r['name']:<20} {r['period']:>6} {r['parent'] or '-':<16} {r['points']:>6}"
                 f" {r['stable_points']:>6}  {span:<15}  {contact.get(worst, worst):<13} {r['end']}"
@@ -247,6 +252,15 @@ class Diagram:
             pds = [float(sp.u[i, 2]) for i in b.pd_points()]
             if pds:
                 lines.append(f"  {b.name}: " + ", ".join(f"{w:.5f}" for w in pds))
+        failed = [
+            r for r in self.special_points_table() if r["type"] != "rejoin" and not r["certified"]
+        ]
+        lines += ["", f"Special points that failed their certificate: {len(failed) or 'none'}"]
+        for r in failed:
+            state = "converged" if r["converged"] else "not converged"
+            lines.append(
+                f"  {r['branch']}: {r['type']} at ω̄ = {r['w']:.5f} ({state}): {r['reason']}"
+            )
         isolas = [b for b in self.branches if b.origin == "attractor"]
         lines += [
             "",

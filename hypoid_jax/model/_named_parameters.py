@@ -1,11 +1,12 @@
-"""A flat, named view of GearParameters with the unit in each name (for tables, JSON, design).
+"""A flat, named view of GearParameters (for tables, JSON, design), with the names a
+config file and a study use, so that a name copied from one is accepted by the others.
 
 Every scalar of the :class:`GearParameters` pytree gets one name; harmonic arrays are
-numbered from 1 (the harmonic order n):
+numbered from 1 (the harmonic order n). Values are SI unless the name says otherwise:
 
-    mass_kg, mesh_stiffness_N_per_m, stiffness_ratio_<n>, stiffness_phase_<n>_rad,
-    ste_harmonic_<n>_um, ste_phase_<n>_rad, half_backlash_um, zeta, mean_force_N,
-    pinion_teeth, gear_teeth
+    mass (kg), mesh_stiffness (N/m), stiffness_ratio_<n> (-), stiffness_phase_<n> (rad),
+    ste_amplitude_<n>_um (µm), ste_phase_<n> (rad), half_backlash_um (µm), zeta (-),
+    mean_force (N), pinion_teeth, gear_teeth
 
 Values in these units come from :func:`named_values`, are set with :func:`with_named`, and a
 gradient pytree (derivatives per SI unit, as :mod:`hypoid_jax.design._sensitivity` returns them)
@@ -35,15 +36,15 @@ class _Entry(NamedTuple):
 
 # (field, name or name template with {n}, SI per named unit), in pytree order.
 _LAYOUT = (
-    ("mass", "mass_kg", 1.0),
-    ("mesh_stiffness", "mesh_stiffness_N_per_m", 1.0),
+    ("mass", "mass", 1.0),
+    ("mesh_stiffness", "mesh_stiffness", 1.0),
     ("stiffness_ratio", "stiffness_ratio_{n}", 1.0),
-    ("stiffness_phase", "stiffness_phase_{n}_rad", 1.0),
-    ("ste_amplitude", "ste_harmonic_{n}_um", _UM),
-    ("ste_phase", "ste_phase_{n}_rad", 1.0),
+    ("stiffness_phase", "stiffness_phase_{n}", 1.0),
+    ("ste_amplitude", "ste_amplitude_{n}_um", _UM),
+    ("ste_phase", "ste_phase_{n}", 1.0),
     ("half_backlash", "half_backlash_um", _UM),
     ("zeta", "zeta", 1.0),
-    ("mean_force", "mean_force_N", 1.0),
+    ("mean_force", "mean_force", 1.0),
     ("pinion_teeth", "pinion_teeth", 1.0),
     ("gear_teeth", "gear_teeth", 1.0),
 )
@@ -72,7 +73,8 @@ def _leaf(tree, e: _Entry):
 
 def named_values(gear: GearParameters) -> dict[str, float]:
     """The parameter values in the units their names state (e.g. half_backlash_um in µm)."""
-    return {e.name: float(_leaf(gear, e)) / e.si_per_unit for e in _entries(gear)}
+    # 15 significant digits: 20e-6 m / 1e-6 is 20.000000000000004, the value meant is 20
+    return {e.name: float(f"{float(_leaf(gear, e)) / e.si_per_unit:.15g}") for e in _entries(gear)}
 
 
 def named_gradient(gradient: GearParameters) -> dict[str, float]:

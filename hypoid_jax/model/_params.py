@@ -13,6 +13,7 @@ and with ω_n = sqrt(k0/m), τ = ω_n t, X = δ/b, ζ = c/(2 m ω_n), ω̄ = ω_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
@@ -44,6 +45,23 @@ def _harmonics(spec, name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _is_concrete(*xs) -> bool:
     return not any(isinstance(x, jax.core.Tracer) for x in xs)
+
+
+def _values_repr(obj, fields) -> str:
+    """``Name(field=value unit, ...)`` with values to 6 significant digits (no float noise
+    such as 20.000000000000004); the array shapes when any field is traced."""
+    leaves = [getattr(obj, f) for f, _, _ in fields]
+    if not _is_concrete(*leaves):
+        return eqx.tree_pformat(obj)
+
+    def show(x, scale):
+        a = np.asarray(x, dtype=float) * scale
+        if a.ndim == 0:
+            return f"{a.item():.6g}"
+        return np.array2string(a, separator=", ", formatter={"float_kind": lambda v: f"{v:.6g}"})
+
+    parts = [f"{f}={show(getattr(obj, f), scale)}{unit}" for f, scale, unit in fields]
+    return f"{type(obj).__name__}({', '.join(parts)})"
 
 
 def _require(name: str, value, ok, allowed: str) -> None:
@@ -114,6 +132,9 @@ class Model(eqx.Module):
     ste_amp: Float[Array, " M"] = eqx.field(converter=_as_float)
     ste_phase: Float[Array, " M"] = eqx.field(converter=_as_float)
 
+    def __repr__(self) -> str:
+        return _values_repr(self, [(f.name, 1.0, "") for f in dataclasses.fields(self)])
+
     def __check_init__(self):
         _require("zeta", self.zeta, lambda v: v >= 0, ">= 0")
         _require("Fm", self.Fm, lambda v: np.ones_like(v, dtype=bool), "finite")
@@ -175,6 +196,9 @@ class GearParameters(eqx.Module):
     mean_force: Float[Array, ""] = eqx.field(converter=_as_float)
     pinion_teeth: Float[Array, ""] = eqx.field(converter=_as_float)
     gear_teeth: Float[Array, ""] = eqx.field(converter=_as_float)
+
+    def __repr__(self) -> str:
+        return _values_repr(self, _GEAR_REPR)
 
     def __check_init__(self):
         _require("mass", self.mass, lambda v: v > 0, "> 0 kg")
@@ -247,6 +271,21 @@ class GearParameters(eqx.Module):
     def acceleration(self, x_ddot):
         """Non-dimensional acceleration X'' (d/dτ) in m/s² of DTE: δ'' = X'' b ω_n²."""
         return x_ddot * self.half_backlash * self.natural_frequency**2
+
+
+_GEAR_REPR = (  # (field, scale, unit) of the printed form: lengths in µm
+    ("mass", 1.0, " kg"),
+    ("mesh_stiffness", 1.0, " N/m"),
+    ("stiffness_ratio", 1.0, ""),
+    ("stiffness_phase", 1.0, " rad"),
+    ("ste_amplitude", 1e6, " µm"),
+    ("ste_phase", 1.0, " rad"),
+    ("half_backlash", 1e6, " µm"),
+    ("zeta", 1.0, ""),
+    ("mean_force", 1.0, " N"),
+    ("pinion_teeth", 1.0, ""),
+    ("gear_teeth", 1.0, ""),
+)
 
 
 def gear_parameters(

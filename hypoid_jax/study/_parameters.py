@@ -5,7 +5,7 @@ A study parameter is named the way a configuration file names it. With a physica
 
     mass (kg), mesh_stiffness (N/m), half_backlash (m; or half_backlash_um, _mm), zeta (-),
     mean_force (N), pinion_teeth, gear_teeth,
-    ste_amplitude_<n> (m; or _um, _mm; also spelt ste_harmonic_<n>), ste_phase_<n> (rad),
+    ste_amplitude_<n> (m; or _um, _mm), ste_phase_<n> (rad),
     stiffness_ratio_<n> (k_n/k0, -), stiffness_phase_<n> (rad)          (n = 1, 2, ...)
 
 and, as non-dimensional views of the same set, ``Fm_bar`` (or ``Fm``: F̄m = F_m/(k0 b), i.e.
@@ -48,7 +48,6 @@ _GEAR_SCALARS = {
 }
 _GEAR_HARMONICS = {
     "ste_amplitude": ("ste_amplitude", "m"),
-    "ste_harmonic": ("ste_amplitude", "m"),  # the spelling of hypoid_jax.model._named_parameters
     "ste_phase": ("ste_phase", "rad"),
     "stiffness_ratio": ("stiffness_ratio", "-"),
     "stiffness_phase": ("stiffness_phase", "rad"),

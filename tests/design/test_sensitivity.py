@@ -49,7 +49,7 @@ REL = 1e-5  # asserted; the Richardson estimates agree to ~1e-7 or better
 # the primary peak (ω̄* ≈ 0.799) and its fold (≈ 0.8025), back down the unstable branch.
 REF_WINDOW, REF_START = (0.65, 0.9), [1.60503024, 1.53889754]
 # Another set (lighter damping, higher load): peak ≈ 0.848, fold ≈ 0.851.
-OTHER = {"zeta": 0.04, "mean_force_N": 1800.0}
+OTHER = {"zeta": 0.04, "mean_force": 1800.0}
 OTHER_WINDOW, OTHER_START = (0.7, 0.95), [2.24418162, 1.6766798]
 
 
@@ -134,8 +134,8 @@ def test_reference_peak_matches_the_known_values(reference):
 REFERENCE_STEPS = [
     ("half_backlash_um", 0.2),
     ("zeta", 1e-3),
-    ("mean_force_N", 15.0),
-    ("ste_harmonic_1_um", 0.1),
+    ("mean_force", 15.0),
+    ("ste_amplitude_1_um", 0.1),
 ]
 
 
@@ -237,7 +237,7 @@ def test_peak_does_not_move_when_tolerances_tighten(reference):
     assert tight.w == pytest.approx(reference.w, abs=1e-9)
     assert tight.amplitude_um == pytest.approx(reference.amplitude_um, rel=1e-9)
     g, gt = reference.named_gradient, tight.named_gradient
-    for k in ("half_backlash_um", "zeta", "mean_force_N"):
+    for k in ("half_backlash_um", "zeta", "mean_force"):
         assert gt[k] == pytest.approx(g[k], rel=1e-7)
 
 
@@ -331,24 +331,24 @@ def test_named_view_units_and_round_trip():
     gear = hj.reference_gear()
     names = parameter_names(gear)
     assert names[:4] == [
-        "mass_kg",
-        "mesh_stiffness_N_per_m",
+        "mass",
+        "mesh_stiffness",
         "stiffness_ratio_1",
-        "stiffness_phase_1_rad",
+        "stiffness_phase_1",
     ]
-    assert "ste_harmonic_2_um" in names and "half_backlash_um" in names
+    assert "ste_amplitude_2_um" in names and "half_backlash_um" in names
     values = named_values(gear)
     assert values["half_backlash_um"] == pytest.approx(20.0)
-    assert values["ste_harmonic_1_um"] == pytest.approx(10.0)
-    assert values["mean_force_N"] == pytest.approx(1500.0)
-    changed = with_named(gear, {"half_backlash_um": 25.0, "ste_phase_2_rad": 0.5})
+    assert values["ste_amplitude_1_um"] == pytest.approx(10.0)
+    assert values["mean_force"] == pytest.approx(1500.0)
+    changed = with_named(gear, {"half_backlash_um": 25.0, "ste_phase_2": 0.5})
     assert float(changed.half_backlash) == pytest.approx(25e-6)
     assert float(changed.ste_phase[1]) == 0.5 and float(changed.ste_phase[0]) == 0.0
     assert named_values(with_named(gear, values)) == pytest.approx(values)
     # A gradient per metre is a gradient per µm times 1e6.
     grad = jax.tree.map(lambda x: np.ones_like(np.asarray(x)), gear)
     g = named_gradient(grad)
-    assert g["half_backlash_um"] == pytest.approx(1e-6) and g["mean_force_N"] == 1.0
+    assert g["half_backlash_um"] == pytest.approx(1e-6) and g["mean_force"] == 1.0
     with pytest.raises(ValueError, match="unknown parameter"):
         with_named(gear, {"backlash": 1.0})
     with pytest.raises(ValueError, match="half_backlash"):

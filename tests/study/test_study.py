@@ -306,6 +306,24 @@ def test_rpm_range_errors(kwargs, message):
         _study(**kwargs)
 
 
+def test_every_sensitivity_output_name_is_a_study_parameter_of_the_same_meaning():
+    from hypoid_jax.model._named_parameters import named_values, parameter_names, with_named
+
+    gear = hj.reference_gear()
+    values = named_values(gear)
+    for name in parameter_names(gear):
+        changed = values[name] + 1 if "teeth" in name else values[name] * 1.25 + 0.1
+        study = _study(parameters={name: [changed]})
+        expected = with_named(gear, {name: changed})
+        for field in dataclasses.fields(expected):
+            np.testing.assert_allclose(
+                getattr(study.systems[0], field.name),
+                getattr(expected, field.name),
+                rtol=1e-15,
+                err_msg=f"{name}: {field.name}",
+            )
+
+
 def test_dask_cluster_gives_the_local_results(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     _, local = reference
