@@ -6,7 +6,15 @@ from __future__ import annotations
 import functools
 import sys
 
-from ._common import int_at_least, physical_fields, positive_float, problem_from_args, write_json
+from ._common import (
+    add_frequency_range,
+    int_at_least,
+    physical_fields,
+    positive_float,
+    problem_from_args,
+    range_and_continuation,
+    write_json,
+)
 
 _FLOATING = (
     "no tooth contact over the period: the unloaded pair floats inside the backlash (no"
@@ -44,6 +52,14 @@ def add_orbit(sub, common) -> None:
         help="Newton iteration cap (default 30)",
     )
     p.add_argument(
+        "--all",
+        action="store_true",
+        help="every orbit of the frequency-response curve at this ω̄ (inside a hysteresis band"
+        " several coexist): the curve over the config's range (--w-min/--rpm-min ...), then"
+        " Newton at W from each crossing; prints {'orbits': [...]}, largest amplitude first",
+    )
+    add_frequency_range(p)
+    p.add_argument(
         "--no-progress", action="store_true", help="no running clock on stderr (a terminal only)"
     )
     p.set_defaults(run=_run_orbit)
@@ -67,11 +83,13 @@ def _orbit_solver():
 
 def _run_orbit(args) -> int:
     from ..continuation import busy
-    from ..engine import REGIME_NAMES, RESULTS, Shooting
+    from ..engine import RESULTS, Shooting
 
     problem = problem_from_args(args)
-    model = problem.model(args.w)
     shooting = Shooting(max_steps=args.max_newton_steps)
+    if args.all:
+        return _all_orbits(args, problem, shooting)
+    model = problem.model(args.w)
     clock = not args.no_progress and sys.stderr.isatty()
     with busy("orbit: transient and Newton (the first run compiles)", clock):
         orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
@@ -85,15 +103,22 @@ def _run_orbit(args) -> int:
         retry = _orbit_solver()(model, args.period, shooting, 0, linear_state(model))
         if retry[0].result == RESULTS.successful:
             (orbit, m), ok, start = retry, True, "linear"
+    head = {"w": args.w, "period": args.period, "source": problem.source}
+    write_json({**head, **_record(orbit, m, problem.gear, args.w, start)})
+    return 0 if ok else 1
+
+
+def _record(orbit, m, gear, w, start: str) -> dict:
+    """The JSON fields of one orbit (stability null unless it is an isolated orbit)."""
+    from ..engine import REGIME_NAMES, RESULTS
+
+    ok = bool(orbit.result == RESULTS.successful)
     regime = REGIME_NAMES[int(m.regime)]
     floating = ok and regime == "no_contact"
     # Stability means nothing for a point that is not an orbit; a floating orbit is neutral
     # (multiplier 1: its offset inside the backlash is free).
     stable = bool(orbit.stable) if ok and not floating else None
-    record = {
-        "w": args.w,
-        "period": args.period,
-        "source": problem.source,
+    return {
         "result": RESULTS[orbit.result],
         "start": start,
         "newton_steps": orbit.newton_steps,
@@ -113,7 +138,54 @@ def _run_orbit(args) -> int:
         "regime": regime,
         "note": _FLOATING if floating else None,
         "harmonics": m.harmonics,
-        **physical_fields(m, problem.gear, args.w),
+        **physical_fields(m, gear, w),
     }
-    write_json(record)
-    return 0 if ok else 1
+
+
+def _all_orbits(args, problem, shooting) -> int:
+    """Every period-N orbit of the frequency-response curve at ω̄ = W (folds make several
+    coexist inside a hysteresis band), each corrected by Newton at exactly W."""
+    import numpy as np
+
+    from ..continuation import FrequencyResponseError
+    from ..engine import RESULTS
+    from ..model import ConfigError
+    from ..response import frequency_response
+
+    cont, w_min, w_max = range_and_continuation(problem, args)
+    if not w_min <= args.w <= w_max:
+        raise ConfigError(f"--w {args.w:g} lies outside the curve's range [{w_min:g}, {w_max:g}]")
+    system = problem.gear if problem.gear is not None else problem.model(w_min)
+    head = {"w": args.w, "period": args.period, "source": problem.source}
+    try:
+        response = frequency_response(
+            system,
+            w_min,
+            w_max,
+            continuation=cont,
+            n_periods=args.period,
+            progress=not args.no_progress and sys.stderr.isatty(),
+        )
+    except FrequencyResponseError as e:
+        write_json({**head, "result": str(e), "orbits": []})
+        return 1
+    u = np.asarray(response.branch.u[: int(response.branch.n)])
+    model = problem.model(args.w)
+    orbits, seen = [], []
+    for a, b in zip(u[:-1], u[1:], strict=True):
+        if (a[2] - args.w) * (b[2] - args.w) > 0 or a[2] == b[2]:
+            continue
+        t = (args.w - a[2]) / (b[2] - a[2])
+        guess = a[:2] + t * (b[:2] - a[:2])
+        orbit, m = _orbit_solver()(model, args.period, shooting, 0, guess)
+        if orbit.result != RESULTS.successful:
+            continue
+        s = np.asarray(orbit.s)
+        if any(np.max(np.abs(s - other)) < 1e-6 for other in seen):
+            continue
+        seen.append(s)
+        orbits.append(_record(orbit, m, problem.gear, args.w, "curve"))
+    orbits.sort(key=lambda r: -float(r["amplitude"]))
+    result = "successful" if orbits else "the curve does not pass this ω̄"
+    write_json({**head, "result": result, "curve": response.result, "orbits": orbits})
+    return 0 if orbits else 1

@@ -275,3 +275,25 @@ def test_entry_point_bad_config_one_line_no_traceback(tmp_path):
     assert proc.returncode == 2 and proc.stdout == ""
     expected = "config [gear].backlash: unknown key (did you mean 'half_backlash'?)"
     assert proc.stderr == f"hypoid-jax orbit: error: {expected}\n"
+
+
+def test_orbit_all_lists_the_three_coexisting_orbits_inside_the_hysteresis_band():
+    """At ω̄ = 0.78 the reference curve passes three times (two folds): a large and a small
+    stable orbit and an unstable one between; the transient finds one of them."""
+    from hypoid_jax import reference as ref
+    from hypoid_jax.model import reference_gear
+
+    code, out, err = run_cli("orbit", "--w", "0.78", "--all", "--no-progress")
+    assert code == 0, err
+    r = json.loads(out)
+    orbits = r["orbits"]
+    assert [o["stable"] for o in orbits] == [True, False, True]
+    amplitudes = [o["amplitude"] for o in orbits]
+    assert amplitudes == sorted(amplitudes, reverse=True) and amplitudes[2] < 0.5 * amplitudes[0]
+    p = ref.params_of(reference_gear().to_model(0.78))
+    for o in orbits:
+        truth = ref.shoot(p, np.array(o["s"]))
+        assert truth.converged and truth.stable == o["stable"]
+        np.testing.assert_allclose(o["s"], truth.s, atol=1e-8)
+    single = orbit_json("--w", "0.78")
+    assert min(np.max(np.abs(np.subtract(single["s"], o["s"]))) for o in orbits) < 1e-8
