@@ -87,6 +87,21 @@ def problem_from_args(args):
     return load_problem(args.config)
 
 
+def source_lines(problem) -> list[str]:
+    """What the printed summaries say about where the parameters came from."""
+    lines = [f"Source: {problem.source}"]
+    fit = problem.mesh_fit
+    if fit is not None:
+        n = len(fit.stiffness_harmonics)
+        at = f" (interpolated between {len(fit.torques)} torques)" if len(fit.torques) > 1 else ""
+        lines.append(
+            f"Mesh data: {n} harmonics fitted{at}; largest fit error"
+            f" {100 * fit.stiffness_error:.3g} % (stiffness), {100 * fit.ste_error:.3g} % (STE)"
+            " of the curve's peak-to-peak"
+        )
+    return lines
+
+
 def output_directory(path: str, option: str = "--out"):
     """The output folder of a command, created and checked writable before any work (a
     traceback after a long computation loses it); ConfigError naming the path if not."""

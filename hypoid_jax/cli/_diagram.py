@@ -33,7 +33,13 @@ import math
 import sys
 from collections.abc import Mapping
 
-from ._common import add_frequency_range, int_at_least, output_directory, range_and_continuation
+from ._common import (
+    add_frequency_range,
+    int_at_least,
+    output_directory,
+    range_and_continuation,
+    source_lines,
+)
 
 DEFAULT_OUT = "diagram_out"
 _PARTS = ("sweeps", "isolas", "chaos")
@@ -165,7 +171,7 @@ def run_diagram(args) -> int:
         print(f"hypoid-jax diagram: error: {e}", file=sys.stderr)
         return 1
     paths = diagram.save(args.out)
-    print(f"Source: {problem.source}")
+    print("\n".join(source_lines(problem)))
     print(diagram.summary())
     print()
     print("Wrote " + ", ".join(str(path) for path in paths.values()))

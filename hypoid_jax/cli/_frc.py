@@ -19,6 +19,7 @@ from ._common import (
     int_at_least,
     output_directory,
     range_and_continuation,
+    source_lines,
 )
 
 
@@ -69,7 +70,7 @@ def run_frc(args) -> int:
         print(f"hypoid-jax frc: error: {e}", file=sys.stderr)
         return 1
     paths = response.save(args.out)
-    print(f"Source: {problem.source}")
+    print("\n".join(source_lines(problem)))
     print(response.summary())
     print()
     print("Wrote " + ", ".join(str(path) for path in paths.values()))

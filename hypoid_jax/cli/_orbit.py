@@ -103,9 +103,21 @@ def _run_orbit(args) -> int:
         retry = _orbit_solver()(model, args.period, shooting, 0, linear_state(model))
         if retry[0].result == RESULTS.successful:
             (orbit, m), ok, start = retry, True, "linear"
-    head = {"w": args.w, "period": args.period, "source": problem.source}
-    write_json({**head, **_record(orbit, m, problem.gear, args.w, start)})
+    write_json({**_head(args, problem), **_record(orbit, m, problem.gear, args.w, start)})
     return 0 if ok else 1
+
+
+def _head(args, problem) -> dict:
+    fit = problem.mesh_fit
+    mesh = None
+    if fit is not None:
+        mesh = {
+            "harmonics": len(fit.stiffness_harmonics),
+            "stiffness_error": fit.stiffness_error,
+            "ste_error": fit.ste_error,
+            "torques": list(fit.torques),
+        }
+    return {"w": args.w, "period": args.period, "source": problem.source, "mesh_fit": mesh}
 
 
 def _record(orbit, m, gear, w, start: str) -> dict:
@@ -156,7 +168,7 @@ def _all_orbits(args, problem, shooting) -> int:
     if not w_min <= args.w <= w_max:
         raise ConfigError(f"--w {args.w:g} lies outside the curve's range [{w_min:g}, {w_max:g}]")
     system = problem.gear if problem.gear is not None else problem.model(w_min)
-    head = {"w": args.w, "period": args.period, "source": problem.source}
+    head = _head(args, problem)
     try:
         response = frequency_response(
             system,

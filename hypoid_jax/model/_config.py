@@ -31,11 +31,12 @@ import os
 import tomllib
 from collections.abc import Mapping
 
+from ._mesh_data import MeshDataError, MeshFit, fit_mesh_data
 from ._params import GearParameters, Model, gear_parameters, reference_gear
 
 REFERENCE = "built-in reference set"
 
-_NUMBER, _COUNT, _HARMONICS = "number", "integer", "harmonics"
+_NUMBER, _COUNT, _HARMONICS, _FILE = "number", "integer", "harmonics", "file"
 _GEAR_KEYS = {
     "mass": _NUMBER,
     "pinion_inertia": _NUMBER,
@@ -53,7 +54,11 @@ _GEAR_KEYS = {
     "pinion_torque": _NUMBER,
     "pinion_teeth": _COUNT,
     "gear_teeth": _COUNT,
+    "mesh_data": _FILE,
+    "mesh_harmonics": _COUNT,
 }
+_FROM_MESH_DATA = ("mesh_stiffness", "stiffness_harmonics", "ste_harmonics")
+MESH_HARMONICS = 4  # harmonics fitted to tooth-contact data by default
 _GEAR_REQUIRED = ("mesh_stiffness", "half_backlash", "pinion_teeth", "gear_teeth")
 _LENGTH_KEYS = ("half_backlash", "pinion_base_radius", "gear_base_radius", "ste_harmonics")
 _UNITS = {"_um": ("µm", 1e6), "_mm": ("mm", 1e3)}  # suffix: (name, how many per metre)
@@ -78,12 +83,15 @@ class Problem:
             no output in physical units exists).
         extra: every other table of the file, raw (e.g. ``{"continuation": {...}}``).
         source: the file it came from, or :data:`REFERENCE`.
+        mesh_fit: the Fourier fit of the ``mesh_data`` tooth-contact file (with its
+            errors), or None.
     """
 
     gear: GearParameters | None
     base_model: Model
     extra: dict = dataclasses.field(default_factory=dict)
     source: str = REFERENCE
+    mesh_fit: MeshFit | None = None
 
     def model(self, w) -> Model:
         """The non-dimensional model at frequency ratio ω̄ = w (> 0)."""
@@ -118,7 +126,7 @@ def load_problem(path: str | os.PathLike | None = None) -> Problem:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"config {name}: invalid TOML: {e}") from None
-    return problem_from_dict(data, source=name)
+    return problem_from_dict(data, source=name, root=os.path.dirname(name))
 
 
 def _encoding_problem(raw: bytes, error: UnicodeDecodeError) -> str:
@@ -133,8 +141,9 @@ def _encoding_problem(raw: bytes, error: UnicodeDecodeError) -> str:
     )
 
 
-def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
-    """Build a Problem from already-parsed TOML data (see the module docstring)."""
+def problem_from_dict(data: Mapping, source: str = "<dict>", root: str = ".") -> Problem:
+    """Build a Problem from already-parsed TOML data (see the module docstring); file
+    names in it (``mesh_data``) are relative to `root`."""
     for key, value in data.items():
         if not isinstance(value, Mapping):
             raise ConfigError(
@@ -151,8 +160,10 @@ def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
         raise ConfigError("config: give either a [gear] or a [model] table, not both")
     extra = {k: dict(v) for k, v in data.items() if k not in ("gear", "model")}
     if "gear" in data:
-        gear = _gear_from_table(data["gear"])
-        return Problem(gear=gear, base_model=gear.to_model(1.0), extra=extra, source=source)
+        gear, fit = _gear_from_table(data["gear"], root)
+        return Problem(
+            gear=gear, base_model=gear.to_model(1.0), extra=extra, source=source, mesh_fit=fit
+        )
     if "model" in data:
         return Problem(
             gear=None, base_model=_model_from_table(data["model"]), extra=extra, source=source
@@ -163,17 +174,46 @@ def problem_from_dict(data: Mapping, source: str = "<dict>") -> Problem:
 # -- [gear] ------------------------------------------------------------------------------
 
 
-def _gear_from_table(table: Mapping) -> GearParameters:
+def _gear_from_table(table: Mapping, root: str = ".") -> tuple[GearParameters, MeshFit | None]:
     values, keys = _read_table("gear", table, _GEAR_KEYS, _gear_key)
+    fit = None
+    if "mesh_data" in values:
+        values, fit = _with_mesh_data(values, keys, root, table.get("base") == "reference")
+    elif "mesh_harmonics" in values:
+        raise ConfigError("config [gear].mesh_harmonics: needs mesh_data = FILE.csv")
     if table.get("base") == "reference":
         values = {**_gear_fallback(values), **values}
     missing = [k for k in _GEAR_REQUIRED if k not in values]
     if missing:
         raise ConfigError(f"config [gear]: missing required key {_spelling(missing[0])}")
     try:
-        return gear_parameters(**values)
+        return gear_parameters(**values), fit
     except ValueError as e:
         raise _wrapped("gear", e, keys) from None
+
+
+def _with_mesh_data(values: dict, keys: Mapping, root: str, reference: bool):
+    """The stiffness and STE series fitted to the tooth-contact file, at the set's torque."""
+    clash = [keys[k] for k in _FROM_MESH_DATA if k in values]
+    if clash:
+        raise ConfigError(f"config [gear].{clash[0]}: comes from mesh_data; give one or the other")
+    teeth = values.get("pinion_teeth", int(reference_gear().pinion_teeth) if reference else None)
+    if teeth is None:
+        raise ConfigError("config [gear]: missing required key pinion_teeth")
+    torque = values.get("pinion_torque")
+    if torque is None and "mean_force" in values and "pinion_base_radius" in values:
+        torque = values["mean_force"] * values["pinion_base_radius"]
+    path = os.path.join(root, values.pop("mesh_data"))
+    try:
+        fit = fit_mesh_data(path, values.pop("mesh_harmonics", MESH_HARMONICS), teeth, torque)
+    except MeshDataError as e:
+        raise ConfigError(f"config [gear].mesh_data: {e}") from None
+    values.update(
+        mesh_stiffness=fit.mesh_stiffness,
+        stiffness_harmonics=fit.stiffness_harmonics,
+        ste_harmonics=fit.ste_harmonics,
+    )
+    return values, fit
 
 
 def _gear_key(key: str) -> tuple[str, float]:
@@ -277,6 +317,10 @@ def _checked(where: str, kind: str, raw, per_metre: float):
         if not _is_number(raw):
             raise ConfigError(f"{where}: must be a number, got {raw!r}")
         return _to_si(raw, per_metre)
+    if kind == _FILE:
+        if not isinstance(raw, str) or not raw:
+            raise ConfigError(f"{where}: must be a file name, got {raw!r}")
+        return raw
     if kind == _COUNT:
         if not isinstance(raw, int) or isinstance(raw, bool):
             raise ConfigError(f"{where}: must be an integer, got {raw!r}")
