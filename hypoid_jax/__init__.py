@@ -104,8 +104,8 @@ __version__ = "0.1.0"
 def __getattr__(name):
     # plot_frc is imported on first use, so that importing hypoid_jax (and the CLI) does not
     # import matplotlib.
-    if name == "plot_frc":
-        from .response import plot_frc
+    if name in ("plot_frc", "plot_nvh", "plot_order_map"):
+        from . import response
 
-        return plot_frc
+        return getattr(response, name)
     raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")

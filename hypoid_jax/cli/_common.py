@@ -102,6 +102,17 @@ def source_lines(problem) -> list[str]:
     return lines
 
 
+def plot_title(problem, response) -> str:
+    """The plots' title: where the set came from, its load and backlash."""
+    from ..model import REFERENCE
+    from ..response import title_of
+
+    name = problem.source
+    if name == REFERENCE:
+        name = "built-in reference set (the source paper's, not a real axle)"
+    return title_of(response, name)
+
+
 def output_directory(path: str, option: str = "--out"):
     """The output folder of a command, created and checked writable before any work (a
     traceback after a long computation loses it); ConfigError naming the path if not."""

@@ -18,6 +18,7 @@ from ._common import (
     add_frequency_range,
     int_at_least,
     output_directory,
+    plot_title,
     range_and_continuation,
     source_lines,
 )
@@ -44,6 +45,12 @@ def add_frc(sub, common) -> None:
     p.add_argument(
         "--period", type=int_at_least(1), default=1, metavar="N", help="continue period-N orbits"
     )
+    p.add_argument(
+        "--nvh",
+        action="store_true",
+        help="also DIR/nvh.png (DTE, dynamic factor, mesh force against rpm along the run-up"
+        " and run-down) and DIR/orders.png (the DTE order map along the run-up); [gear] only",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(run=run_frc)
 
@@ -69,7 +76,7 @@ def run_frc(args) -> int:
     except FrequencyResponseError as e:
         print(f"hypoid-jax frc: error: {e}", file=sys.stderr)
         return 1
-    paths = response.save(args.out)
+    paths = response.save(args.out, title=plot_title(problem, response), nvh=args.nvh)
     print("\n".join(source_lines(problem)))
     print(response.summary())
     print()

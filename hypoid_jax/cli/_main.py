@@ -61,10 +61,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from importlib.metadata import version
 
     parser = Parser(prog="hypoid-jax", description="Periodic vibration of a hypoid gear pair.")
-    parser.add_argument("--version", action="version", version=f"hypoid-jax {__version__}")
+    parser.add_argument(
+        "--version", action="version", version=f"hypoid-jax {version('hypoid_jax')}"
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     common = common_options()
     for add in _COMMANDS:

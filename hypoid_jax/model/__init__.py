@@ -5,7 +5,7 @@ Gear parameters in physical units and the non-dimensional model (pytrees), the e
 steady state, config loading and the named physical parameters. It imports no other wing.
 """
 
-from ._config import ConfigError, Problem, load_problem
+from ._config import REFERENCE, ConfigError, Problem, load_problem
 from ._equations import (
     BACK,
     DRIVE,

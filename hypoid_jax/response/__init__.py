@@ -11,7 +11,16 @@ from ._hysteresis import Hysteresis, Jump, hysteresis, hysteresis_from_arrays
 from ._result import COLUMNS, SPECIAL_KEYS, FrequencyResponse, json_ready
 from ._sweep import Sweep, detect_period, find_jumps, largest_jump, sweep
 
-_PLOTTING = ("STYLE", "STABLE_LINE", "UNSTABLE_LINE", "curve_pieces", "plot_frc", "pyplot")
+_PLOTTING = (
+    "STYLE",
+    "STABLE_LINE",
+    "UNSTABLE_LINE",
+    "curve_pieces",
+    "plot_frc",
+    "pyplot",
+    "title_of",
+)
+_NVH = ("plot_nvh", "plot_order_map", "order_map", "sweep_legs")
 
 
 def __getattr__(name):
@@ -21,4 +30,8 @@ def __getattr__(name):
         from . import _plotting
 
         return getattr(_plotting, name)
+    if name in _NVH:
+        from . import _nvh_plots
+
+        return getattr(_nvh_plots, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -98,6 +98,9 @@ class Hysteresis:
         bands: every ω̄ interval where the two sweeps differ.
         off_branch_up, off_branch_down: ω̄ intervals where a sweep is on no stable orbit
             of the branch.
+        path_up, path_down: the sweep's path, leg by leg in the order it is swept:
+            (first, last, ω̄ low, ω̄ high), with first..last the branch points of the
+            stable run the leg follows (None, None where it is off the branch).
     """
 
     jump_up: list[Jump]
@@ -109,6 +112,8 @@ class Hysteresis:
     bands: list[tuple[float, float]]
     off_branch_up: list[tuple[float, float]]
     off_branch_down: list[tuple[float, float]]
+    path_up: list[tuple] = dataclasses.field(default_factory=list)
+    path_down: list[tuple] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass
@@ -130,6 +135,7 @@ class _Segment:
     a: np.ndarray
     low: _End
     high: _End
+    run: tuple[int, int] = (0, 0)  # its first and last branch point
 
     @property
     def lo(self) -> float:
@@ -146,7 +152,7 @@ class _Segment:
         def flip(e):
             return dataclasses.replace(e, w=-e.w)
 
-        return _Segment(-self.w[::-1], self.a[::-1], flip(self.high), flip(self.low))
+        return _Segment(-self.w[::-1], self.a[::-1], flip(self.high), flip(self.low), self.run)
 
 
 def _special_in(bracket: int, special) -> tuple[float, float, str] | None:
@@ -216,7 +222,7 @@ def stable_segments(w, amplitude, stable, special=((), (), (), ())) -> list[_Seg
         if d < 0 or (d == 0 and last.w < first.w):
             first, last = last, first
         order = np.argsort(ws, kind="stable")
-        segments.append(_Segment(ws[order], amps[order], first, last))
+        segments.append(_Segment(ws[order], amps[order], first, last, (i0, i1)))
     return segments
 
 
@@ -357,6 +363,9 @@ def hysteresis_from_arrays(
     def off(legs):
         return sorted((a, b) for k, a, b in legs if k is None and b > a)
 
+    def path(legs):
+        return [(*(segments[k].run if k is not None else (None, None)), a, b) for k, a, b in legs]
+
     return Hysteresis(
         jump_up=[to_jump(j) for j in up_jumps],
         jump_down=[to_jump(j) for j in down_jumps],
@@ -367,6 +376,8 @@ def hysteresis_from_arrays(
         bands=bands,
         off_branch_up=off(up_legs),
         off_branch_down=off(down_legs),
+        path_up=path(up_legs),
+        path_down=path(down_legs),
     )
 
 

@@ -7,6 +7,7 @@ headless machines. `FrequencyResponse.save` draws on a bare `Figure` and needs n
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 
@@ -87,7 +88,7 @@ def curve_pieces(x, yv, stable, special_at):
     return pieces
 
 
-def _draw_branch(ax, df, sp, p: str, y: str) -> list:
+def _draw_branch(ax, df, sp, p: str, y: str, colour: str = _BRANCH_COLOUR, alpha=1.0) -> list:
     """The branch, solid where stable and dashed where not; legend handles."""
     x, yv, stable = df[p].to_numpy(), df[y].to_numpy(), df["stable"].to_numpy()
     if not len(x):
@@ -105,10 +106,10 @@ def _draw_branch(ax, df, sp, p: str, y: str) -> list:
 
     for is_stable, xs, ys in curve_pieces(x, yv, stable, special_at):
         style = STABLE_LINE if is_stable else UNSTABLE_LINE
-        ax.plot(xs, ys, color=_BRANCH_COLOUR, zorder=2, **style)
+        ax.plot(xs, ys, color=colour, alpha=alpha, zorder=2, **style)
     return [
-        Line2D([], [], color=_BRANCH_COLOUR, label="stable", **STABLE_LINE),
-        Line2D([], [], color=_BRANCH_COLOUR, label="unstable", **UNSTABLE_LINE),
+        Line2D([], [], color=colour, label="stable", **STABLE_LINE),
+        Line2D([], [], color=colour, label="unstable", **UNSTABLE_LINE),
     ]
 
 
@@ -140,7 +141,7 @@ def _draw_special(ax, sp, p: str, y: str) -> list:
     return handles
 
 
-def _draw_jumps(ax, h, scale: float, name: str) -> list:
+def _draw_jumps(ax, h, scale: float, name: str, to_x=lambda w: w) -> list:
     """Vertical arrows at the sweep jumps that land on the branch; legend handles."""
     handles = []
     for jumps, colour, label in (
@@ -151,8 +152,8 @@ def _draw_jumps(ax, h, scale: float, name: str) -> list:
         for jump in landing:
             ax.annotate(
                 "",
-                xy=(jump.w, jump.amplitude_to * scale),
-                xytext=(jump.w, jump.amplitude_from * scale),
+                xy=(to_x(jump.w), jump.amplitude_to * scale),
+                xytext=(to_x(jump.w), jump.amplitude_from * scale),
                 arrowprops={
                     "arrowstyle": "-|>",
                     "color": colour,
@@ -168,13 +169,13 @@ def _draw_jumps(ax, h, scale: float, name: str) -> list:
     return handles
 
 
-def _draw_off_branch(ax, h, n_periods: int) -> list:
+def _draw_off_branch(ax, h, n_periods: int, to_x=lambda w: w) -> list:
     """Grey where neither sweep has a stable orbit of the branch; a bar along the bottom in
     the sweep's colour wherever one sweep is off the branch (e.g. on a period-2 orbit)."""
     handles = []
     gaps = _overlap(h.off_branch_up, h.off_branch_down)
     for a, b in gaps:
-        ax.axvspan(a, b, color="0.5", alpha=0.12, linewidth=0, zorder=0)
+        ax.axvspan(to_x(a), to_x(b), color="0.5", alpha=0.12, linewidth=0, zorder=0)
     if gaps:
         label = f"no stable period-{n_periods} orbit on the branch"
         handles.append(Patch(color="0.5", alpha=0.25, label=label))
@@ -183,7 +184,7 @@ def _draw_off_branch(ax, h, n_periods: int) -> list:
         (h.off_branch_down, _DOWN_COLOUR, (0.015, 0.03), "down"),
     ):
         for a, b in intervals:
-            ax.axvspan(a, b, ymin=y0, ymax=y1, color=colour, alpha=0.8, linewidth=0)
+            ax.axvspan(to_x(a), to_x(b), ymin=y0, ymax=y1, color=colour, alpha=0.8, linewidth=0)
         if intervals:
             label = f"{name}-sweep off the branch (period-{2 * n_periods}, ...)"
             handles.append(Patch(color=colour, alpha=0.8, label=label))
@@ -201,52 +202,144 @@ def _overlap(a, b):
     return out
 
 
-def plot_frc(response, ax=None, y: str = "amplitude"):
-    """Draw a frequency-response curve: y against ω̄ (or the continued parameter).
+def title_of(response, name: str | None = None) -> str:
+    """A title naming the set and its load: `name` (e.g. the config file), then F_m, b, ζ."""
+    gear = response.gear
+    if gear is None:
+        m = response.branch.model
+        what = f"F̄m = {float(m.Fm):.4g}, ζ = {float(m.zeta):.4g} (non-dimensional)"
+    else:
+        f_n = float(gear.natural_frequency) / (2 * math.pi)
+        what = (
+            f"F_m = {float(gear.mean_force):.5g} N, b = {float(gear.half_backlash) * 1e6:.4g} µm,"
+            f" ζ = {float(gear.zeta):.3g}, f_n = {f_n:.4g} Hz"
+        )
+    return f"{name}: {what}" if name else what
+
+
+def x_column(response, x: str) -> str:
+    """The dataframe column of the x axis: the continued parameter, or "rpm"."""
+    if x not in ("w", "rpm"):
+        raise ValueError(f"x must be 'w' or 'rpm', got {x!r}")
+    if x == "rpm":
+        if response.gear is None or response.parameter != "w":
+            raise ValueError("x='rpm' needs a physical gear set and a curve over ω̄")
+        return "rpm"
+    return response.parameter
+
+
+def plot_frc(
+    response,
+    ax=None,
+    y: str = "amplitude",
+    *,
+    x: str = "w",
+    label: str | None = None,
+    color: str | None = None,
+    labels=None,
+    colors=None,
+    title: str | None = None,
+):
+    """Draw a frequency-response curve, or several designs on one axes.
 
     Stable orbits solid, unstable dashed; special points marked by type (open markers:
-    refinement not converged); the jumps of quasi-static up- and down-sweeps as arrows
-    (for y = amplitude or dte_pp_um); a top axis in pinion rpm and, for the amplitude, a
-    right axis in µm when a gear set is known.
+    refinement not converged). For one curve also the jumps of quasi-static up- and
+    down-sweeps as arrows (for y = amplitude or dte_pp_um), the ω̄ ranges with no stable
+    orbit of the branch, a top axis in pinion rpm (or ω̄ when x = "rpm") and, for the
+    amplitude, a right axis in µm when a gear set is known.
 
     Args:
-        response: a FrequencyResponse.
+        response: a FrequencyResponse, or a list of them (one colour and legend entry each).
         ax: Axes to draw on (default: a new figure via pyplot).
         y: a column of `response.to_dataframe()` ("amplitude", "dte_pp_um", "x_max",
             "max_mesh_force_N", "dynamic_factor", ...).
+        x: "w" (the frequency ratio, or the continued parameter) or "rpm" (pinion speed).
+        label, color: legend label and colour of a single curve.
+        labels, colors: the same per curve of a list (default "design 1", ... and the
+            matplotlib cycle).
+        title: the axes title (default: the load and backlash of a single curve; none for
+            several unless given).
 
     Returns:
         The Axes.
     """
-    df = response.to_dataframe()
-    if y not in df.columns or y in ("stable", "regime"):
-        raise ValueError(f"y must be a numeric column of to_dataframe(), got {y!r}")
+    many = isinstance(response, list | tuple)
+    items = list(response) if many else [response]
+    if not items:
+        raise ValueError("no frequency response to plot")
+    if many:
+        labels = (
+            list(labels) if labels is not None else [f"design {i + 1}" for i in range(len(items))]
+        )
+        colors = list(colors) if colors is not None else [f"C{i}" for i in range(len(items))]
+        if len(labels) != len(items) or len(colors) != len(items):
+            raise ValueError("labels and colors need one entry per curve")
+    else:
+        labels, colors = [label], [color or _BRANCH_COLOUR]
     if ax is None:
         _, ax = pyplot().subplots(figsize=(9, 5.5), layout="constrained")
-    p = response.parameter
-    sp = response._special_columns()
-    handles = _draw_branch(ax, df, sp, p, y)
-    handles += _draw_special(ax, sp, p, y)
-    h = response.hysteresis()
-    scale = _y_scale(response, y)
-    if scale is not None:
-        handles += _draw_jumps(ax, h, scale, "ω̄" if p == "w" else p)
-    handles += _draw_off_branch(ax, h, response.branch.n_periods)
-
-    lo, hi = response.bounds
+    handles, markers = [], []
+    for r, name, colour in zip(items, labels, colors, strict=True):
+        df = r.to_dataframe()
+        if y not in df.columns or y in ("stable", "regime"):
+            raise ValueError(f"y must be a numeric column of to_dataframe(), got {y!r}")
+        p = x_column(r, x)
+        sp = r._special_columns()
+        own = _draw_branch(ax, df, sp, p, y, colour)
+        handles += [Line2D([], [], color=colour, label=name, **STABLE_LINE)] if many else own
+        markers += _draw_special(ax, sp, p, y)
+    if many:
+        handles.append(Line2D([], [], color="0.3", label="unstable", **UNSTABLE_LINE))
+    handles += markers
+    first = items[0]
+    p = x_column(first, x)
+    if not many:
+        h = first.hysteresis()
+        scale = _y_scale(first, y)
+        if scale is not None:
+            handles += _draw_jumps(ax, h, scale, "ω̄" if p == "w" else p, _x_map(first, x))
+        handles += _draw_off_branch(ax, h, first.branch.n_periods, _x_map(first, x))
+    _dedupe_legend(ax, handles)
+    lo = min(_x_map(r, x)(r.bounds[0]) for r in items)
+    hi = max(_x_map(r, x)(r.bounds[1]) for r in items)
     pad = 0.01 * (hi - lo)
     ax.set_xlim(lo - pad, hi + pad)
-    ax.set_xlabel("frequency ratio ω̄ = ω_m / ω_n" if p == "w" else p)
+    names = {"w": "frequency ratio ω̄ = ω_m / ω_n", "rpm": "pinion speed (rpm)"}
+    ax.set_xlabel(names.get(p, p))
     ax.set_ylabel(LABELS.get(y, y))
     ax.grid(True, alpha=0.3)
-    gear = response.gear
-    if gear is not None and p == "w":
+    gear = first.gear
+    if not many and gear is not None and first.parameter == "w":
         per_w = float(gear.pinion_rpm(1.0))
-        top = ax.secondary_xaxis("top", functions=(lambda w: w * per_w, lambda r: r / per_w))
-        top.set_xlabel("pinion speed (rpm)")
+        if x == "w":
+            top = ax.secondary_xaxis("top", functions=(lambda w: w * per_w, lambda r: r / per_w))
+            top.set_xlabel("pinion speed (rpm)")
+        else:
+            top = ax.secondary_xaxis("top", functions=(lambda r: r / per_w, lambda w: w * per_w))
+            top.set_xlabel("frequency ratio ω̄")
         if y == "amplitude":
             um = float(gear.half_backlash) * 1e6
             right = ax.secondary_yaxis("right", functions=(lambda a: a * um, lambda d: d / um))
             right.set_ylabel("DTE amplitude (µm)")
-    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9)
+    if title is None and not many:
+        title = title_of(first)
+    if title:
+        ax.set_title(title, fontsize=10)
     return ax
+
+
+def _x_map(response, x: str):
+    """ω̄ → the x axis' value (identity, or pinion rpm)."""
+    if x == "rpm":
+        per_w = float(response.gear.pinion_rpm(1.0))
+        return lambda w: w * per_w
+    return lambda w: w
+
+
+def _dedupe_legend(ax, handles) -> None:
+    seen, kept = set(), []
+    for h in handles:
+        if h.get_label() not in seen:
+            seen.add(h.get_label())
+            kept.append(h)
+    ax.legend(handles=kept, loc="upper right", fontsize=8, framealpha=0.9)

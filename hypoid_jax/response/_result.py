@@ -333,11 +333,25 @@ class FrequencyResponse:
             )
         return "\n".join(lines)
 
-    def plot(self, ax=None, y: str = "amplitude"):
+    def plot(self, ax=None, y: str = "amplitude", *, x="w", label=None, color=None, title=None):
         """Plot the curve (see hypoid_jax.response._plotting.plot_frc); returns the Axes."""
         from ._plotting import plot_frc
 
-        return plot_frc(self, ax=ax, y=y)
+        return plot_frc(self, ax=ax, y=y, x=x, label=label, color=color, title=title)
+
+    def plot_nvh(self, fig=None, title=None):
+        """DTE, dynamic factor and peak mesh force against rpm along the run-up and
+        run-down paths (see hypoid_jax.response._nvh_plots.plot_nvh); returns the Figure."""
+        from ._nvh_plots import plot_nvh
+
+        return plot_nvh(self, fig=fig, title=title)
+
+    def plot_order_map(self, ax=None, sweep="up", title=None):
+        """The DTE order spectrum against rpm along a run-up or run-down (see
+        hypoid_jax.response._nvh_plots.plot_order_map); returns the Axes."""
+        from ._nvh_plots import plot_order_map
+
+        return plot_order_map(self, ax=ax, sweep=sweep, title=title)
 
     def to_json(self) -> dict:
         """The content of special_points.json (JSON-ready values)."""
@@ -369,11 +383,15 @@ class FrequencyResponse:
             }
         )
 
-    def save(self, directory: str | os.PathLike) -> dict[str, Path]:
-        """Write branch.csv, special_points.json and frc.png into `directory` (created).
+    def save(
+        self, directory: str | os.PathLike, title: str | None = None, nvh: bool = False
+    ) -> dict[str, Path]:
+        """Write branch.csv, special_points.json and frc.png into `directory` (created);
+        with `nvh` (a physical gear set) also nvh.png and orders.png (run-up and run-down
+        paths against rpm, the DTE order map along the run-up). `title` heads the plots.
 
         Returns:
-            {"branch": path, "special_points": path, "plot": path}.
+            {"branch": path, "special_points": path, "plot": path[, "nvh", "orders"]}.
         """
         from matplotlib.figure import Figure
 
@@ -389,8 +407,15 @@ class FrequencyResponse:
             json.dump(self.to_json(), f, indent=2, allow_nan=False)
             f.write("\n")
         fig = Figure(figsize=(9, 5.5), layout="constrained")
-        self.plot(ax=fig.add_subplot())
+        self.plot(ax=fig.add_subplot(), title=title)
         fig.savefig(paths["plot"], dpi=150)
+        if nvh and self.gear is not None:
+            paths["nvh"], paths["orders"] = out / "nvh.png", out / "orders.png"
+            fig = Figure(figsize=(9, 9), layout="constrained")
+            self.plot_nvh(fig=fig, title=title).savefig(paths["nvh"], dpi=120)
+            fig = Figure(figsize=(9, 4.5), layout="constrained")
+            self.plot_order_map(ax=fig.add_subplot(), title=title and f"run-up: {title}")
+            fig.savefig(paths["orders"], dpi=120)
         return paths
 
 
