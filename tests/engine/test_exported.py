@@ -135,6 +135,30 @@ def test_the_library_reuses_the_user_cache_in_a_fresh_process(tmp_path):
     assert first["cache_dir"] == str(tmp_path / "hypoid_jax" / "jax")
     assert first["misses"] > 0 and second["misses"] == 0 < second["hits"], (first, second)
     assert first["n"] == second["n"] > 3
-    env["HYPOID_JAX_NO_CACHE"] = "1"
-    third = run()
-    assert third["cache_dir"] is None and third["hits"] == 0
+
+
+def test_the_default_cache_gives_way_to_the_switch_and_to_a_configured_directory(
+    tmp_path, monkeypatch
+):
+    import jax
+
+    from hypoid_jax.engine import default_cache
+
+    saved = {k: getattr(jax.config, k) for k in ("jax_enable_compilation_cache",
+                                                  "jax_compilation_cache_dir")}  # fmt: skip
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    try:
+        jax.config.update("jax_compilation_cache_dir", None)
+        monkeypatch.setenv("HYPOID_JAX_NO_CACHE", "1")
+        default_cache()
+        assert jax.config.jax_compilation_cache_dir is None
+        monkeypatch.delenv("HYPOID_JAX_NO_CACHE")
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "mine"))
+        default_cache()
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "mine")
+        jax.config.update("jax_compilation_cache_dir", None)
+        default_cache()
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "hypoid_jax" / "jax")
+    finally:
+        for k, v in saved.items():
+            jax.config.update(k, v)
