@@ -312,9 +312,15 @@ def _unstack(gears) -> list[GearParameters]:
         n = np.shape(gears.mass)
         if len(n) != 1:
             raise ValueError("stacked GearParameters need one leading batch axis on every leaf")
-        fields = [f.name for f in dataclasses.fields(GearParameters)]
+        fields = [
+            f.name for f in dataclasses.fields(GearParameters) if not f.metadata.get("static")
+        ]
+        radius = gears.pinion_base_radius
         # Rebuilt through the constructor: validated, and jax arrays as for any other set.
-        return [GearParameters(**{f: getattr(gears, f)[i] for f in fields}) for i in range(n[0])]
+        return [
+            GearParameters(**{f: getattr(gears, f)[i] for f in fields}, pinion_base_radius=radius)
+            for i in range(n[0])
+        ]
     return list(gears)
 
 

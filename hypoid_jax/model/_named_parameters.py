@@ -6,7 +6,8 @@ numbered from 1 (the harmonic order n). Values are SI unless the name says other
 
     mass (kg), mesh_stiffness (N/m), stiffness_ratio_<n> (-), stiffness_phase_<n> (rad),
     ste_amplitude_<n>_um (µm), ste_phase_<n> (rad), half_backlash_um (µm), zeta (-),
-    mean_force (N), pinion_teeth, gear_teeth
+    mean_force (N), pinion_teeth, gear_teeth, and pinion_torque (N m: the mean force once
+    more, as T_p = F_m R_bp, where the set knows its pinion base radius)
 
 Values in these units come from :func:`named_values`, are set with :func:`with_named`, and a
 gradient pytree (derivatives per SI unit, as :mod:`hypoid_jax.design._sensitivity` returns them)
@@ -58,6 +59,8 @@ def _entries(gear: GearParameters) -> list[_Entry]:
             out += [_Entry(name.format(n=i + 1), field, i, scale) for i in range(value.shape[-1])]
         else:
             out.append(_Entry(name, field, None, scale))
+    if gear.pinion_base_radius is not None:  # the load once more, as a torque (N per N m)
+        out.append(_Entry("pinion_torque", "mean_force", None, 1.0 / gear.pinion_base_radius))
     return out
 
 
@@ -99,6 +102,8 @@ def with_named(gear: GearParameters, values: Mapping[str, float]) -> GearParamet
     unknown = [k for k in values if k not in entries]
     if unknown:
         raise ValueError(f"unknown parameter name(s) {unknown}; known: {', '.join(entries)}")
+    if {"mean_force", "pinion_torque"} <= values.keys():
+        raise ValueError("give mean_force or pinion_torque, not both (one load)")
     fields = {f: np.array(getattr(gear, f), dtype=float) for f, _, _ in _LAYOUT}
     for name, value in values.items():
         e = entries[name]
@@ -107,7 +112,7 @@ def with_named(gear: GearParameters, values: Mapping[str, float]) -> GearParamet
             fields[e.field] = np.asarray(si)
         else:
             fields[e.field][e.index] = si
-    return GearParameters(**fields)  # validated by __check_init__
+    return GearParameters(**fields, pinion_base_radius=gear.pinion_base_radius)  # validated
 
 
 __all__ = ["named_gradient", "named_values", "parameter_names", "with_named"]

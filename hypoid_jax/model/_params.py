@@ -183,6 +183,8 @@ class GearParameters(eqx.Module):
         zeta: mesh damping ratio ζ (-).
         mean_force: mean mesh force F_m = T_p/R_bp (N).
         pinion_teeth, gear_teeth: Z_p, Z_g.
+        pinion_base_radius: R_bp (m) when known (static: it enters no equation, only the
+            conversion between the mean force and the pinion torque T_p = F_m R_bp), or None.
     """
 
     mass: Float[Array, ""] = eqx.field(converter=_as_float)
@@ -196,9 +198,20 @@ class GearParameters(eqx.Module):
     mean_force: Float[Array, ""] = eqx.field(converter=_as_float)
     pinion_teeth: Float[Array, ""] = eqx.field(converter=_as_float)
     gear_teeth: Float[Array, ""] = eqx.field(converter=_as_float)
+    pinion_base_radius: float | None = eqx.field(static=True, default=None)
 
     def __repr__(self) -> str:
-        return _values_repr(self, _GEAR_REPR)
+        text = _values_repr(self, _GEAR_REPR)
+        if self.pinion_base_radius is not None and text.endswith(")"):
+            text = f"{text[:-1]}, pinion_base_radius={self.pinion_base_radius * 1e3:.6g} mm)"
+        return text
+
+    @property
+    def pinion_torque(self):
+        """T_p = F_m R_bp (N m); None when the base radius is not known."""
+        if self.pinion_base_radius is None:
+            return None
+        return self.mean_force * self.pinion_base_radius
 
     def __check_init__(self):
         _require("mass", self.mass, lambda v: v > 0, "> 0 kg")
@@ -211,6 +224,8 @@ class GearParameters(eqx.Module):
         _require("mean_force", self.mean_force, lambda v: np.ones_like(v, bool), "finite")
         _require("pinion_teeth", self.pinion_teeth, lambda v: v >= 1, ">= 1")
         _require("gear_teeth", self.gear_teeth, lambda v: v >= 1, ">= 1")
+        if self.pinion_base_radius is not None:
+            _require("pinion_base_radius", self.pinion_base_radius, lambda v: v > 0, "> 0 m")
 
     # -- derived quantities -------------------------------------------------------------
     @property
@@ -387,6 +402,7 @@ def gear_parameters(
         mean_force=mean_force,
         pinion_teeth=pinion_teeth,
         gear_teeth=gear_teeth,
+        pinion_base_radius=None if pinion_base_radius is None else float(pinion_base_radius),
     )
 
 

@@ -4,7 +4,8 @@ A study parameter is named the way a configuration file names it. With a physica
 :class:`GearParameters` set):
 
     mass (kg), mesh_stiffness (N/m), half_backlash (m; or half_backlash_um, _mm), zeta (-),
-    mean_force (N), pinion_teeth, gear_teeth,
+    mean_force (N) or pinion_torque (N m, where the base set knows its pinion_base_radius),
+    pinion_teeth, gear_teeth,
     ste_amplitude_<n> (m; or _um, _mm), ste_phase_<n> (rad),
     stiffness_ratio_<n> (k_n/k0, -), stiffness_phase_<n> (rad)          (n = 1, 2, ...)
 
@@ -108,7 +109,7 @@ def _in(unit: str) -> str:
 
 def _known(physical: bool) -> list[str]:
     if physical:
-        names = [*_GEAR_SCALARS, *_DERIVED]
+        names = [*_GEAR_SCALARS, "pinion_torque", *_DERIVED]
         names += [f"{k}_<n>" for k in [*_GEAR_HARMONICS, *_DERIVED_HARMONICS]]
         names += [f"{k}{s}" for k in _LENGTHS for s in ("_um", "_mm") if k in _GEAR_SCALARS]
         names += [f"ste_amplitude_<n>{s}" for s in ("_um", "_mm")]
@@ -135,6 +136,12 @@ def parse_parameter(key: str, base: GearParameters | Model) -> StudyParameter:
     if not isinstance(key, str) or not key:
         raise StudyError(str(key), "a parameter name must be a non-empty string")
     physical = isinstance(base, GearParameters)
+    if physical and key == "pinion_torque":  # the mean force, given as T_p = F_m R_bp
+        if base.pinion_base_radius is None:
+            raise StudyError(
+                key, "needs the base set's pinion_base_radius (m) to turn a torque into a force"
+            )
+        return StudyParameter(key, "mean_force", None, 1.0 / base.pinion_base_radius, "N m")
     for suffix, (unit, scale) in _UNITS.items():
         stem = key.removesuffix(suffix) if suffix else key
         if suffix and stem == key:

@@ -353,6 +353,21 @@ def test_named_view_units_and_round_trip():
         with_named(gear, {"backlash": 1.0})
     with pytest.raises(ValueError, match="half_backlash"):
         with_named(gear, {"half_backlash_um": -1.0})
+    # With a known pinion base radius the load has a second name, as a torque.
+    geared = hj.gear_parameters(**{**REFERENCE_ARGS, "pinion_base_radius": 0.02})
+    assert "pinion_torque" not in names and named_values(geared)["pinion_torque"] == 30.0
+    assert float(with_named(geared, {"pinion_torque": 36.0}).mean_force) == pytest.approx(1800.0)
+    g = named_gradient(jax.tree.map(lambda x: np.ones_like(np.asarray(x)), geared))
+    assert g["pinion_torque"] == pytest.approx(1.0 / 0.02)  # dA/dT = dA/dF_m / R_bp
+    with pytest.raises(ValueError, match="not both"):
+        with_named(geared, {"pinion_torque": 36.0, "mean_force": 1800.0})
+
+
+REFERENCE_ARGS = dict(
+    mass=0.05, mesh_stiffness=2.5e8, stiffness_harmonics=[[0.2, 0.0]],
+    ste_harmonics=[[10e-6, 0.0], [2e-6, 0.0]], half_backlash=20e-6, zeta=0.05,
+    pinion_teeth=11, gear_teeth=41, mean_force=1500.0,
+)  # fmt: skip
 
 
 # -- the command line ----------------------------------------------------------------------

@@ -309,11 +309,13 @@ def test_rpm_range_errors(kwargs, message):
 def test_every_sensitivity_output_name_is_a_study_parameter_of_the_same_meaning():
     from hypoid_jax.model._named_parameters import named_values, parameter_names, with_named
 
-    gear = hj.reference_gear()
+    gear = hj.gear_parameters(**REFERENCE_TORQUE)  # knows its base radius: pinion_torque too
     values = named_values(gear)
-    for name in parameter_names(gear):
+    names = parameter_names(gear)
+    assert "pinion_torque" in names and values["pinion_torque"] == pytest.approx(30.0)
+    for name in names:
         changed = values[name] + 1 if "teeth" in name else values[name] * 1.25 + 0.1
-        study = _study(parameters={name: [changed]})
+        study = _study(parameters={name: [changed]}, base=gear)
         expected = with_named(gear, {name: changed})
         for field in dataclasses.fields(expected):
             np.testing.assert_allclose(
@@ -322,6 +324,30 @@ def test_every_sensitivity_output_name_is_a_study_parameter_of_the_same_meaning(
                 rtol=1e-15,
                 err_msg=f"{name}: {field.name}",
             )
+
+
+REFERENCE_TORQUE = dict(
+    mass=0.05, mesh_stiffness=2.5e8, stiffness_harmonics=[[0.2, 0.0]],
+    ste_harmonics=[[10e-6, 0.0], [2e-6, 0.0]], half_backlash=20e-6, zeta=0.05,
+    pinion_teeth=11, gear_teeth=41, pinion_torque=30.0, pinion_base_radius=0.02,
+)  # fmt: skip
+
+
+def test_pinion_torque_is_a_study_parameter_where_the_base_radius_is_known(tmp_path):
+    config = tmp_path / "torque.toml"
+    config.write_text(
+        '[gear]\nbase = "reference"\npinion_base_radius = 0.02\npinion_torque = 30.0\n'
+        "[study]\npinion_torque = [24.0, 30.0, 36.0]\n[continuation]\nw_min = 1.1\nw_max = 1.25\n"
+    )
+    study = hj.Study.from_config(config)
+    forces = [float(g.mean_force) for g in study.systems]
+    assert forces == pytest.approx([1200.0, 1500.0, 1800.0], rel=1e-14)
+    assert [float(g.pinion_torque) for g in study.systems] == pytest.approx([24.0, 30.0, 36.0])
+    gear = hj.gear_parameters(**REFERENCE_TORQUE)
+    with pytest.raises(hj.StudyError, match="sets the same quantity"):
+        _study(parameters={"pinion_torque": [30.0], "mean_force": [1500.0]}, base=gear)
+    with pytest.raises(hj.StudyError, match="needs the base set's pinion_base_radius"):
+        _study(parameters={"pinion_torque": [30.0]})
 
 
 def test_dask_cluster_gives_the_local_results(reference, tmp_path):
