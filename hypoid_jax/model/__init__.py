@@ -19,6 +19,7 @@ from ._equations import (
     region_of,
 )
 from ._linear import linear_state
+from ._mesh_data import MeshData, MeshDataError, MeshFit, fit_mesh_data
 from ._named_parameters import named_gradient, named_values, parameter_names, with_named
 from ._params import GearParameters, Model, gear_parameters, min_stiffness_ratio, reference_gear
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import math
 import os
 
@@ -47,6 +48,7 @@ class MeshFit:
         stiffness_error, ste_error: largest |sample − fit| of the curves used, relative to
             the peak-to-peak of the samples (0 for a curve that is exactly a series).
         torques: the torques of the curves in the file (empty: one curve).
+        data: the file it was fitted to (a study refits it at each set's torque).
     """
 
     mesh_stiffness: float
@@ -55,6 +57,7 @@ class MeshFit:
     stiffness_error: float
     ste_error: float
     torques: tuple = ()
+    data: MeshData | None = dataclasses.field(default=None, repr=False, compare=False)
 
 
 def _read(path) -> dict[str, np.ndarray]:
@@ -115,6 +118,31 @@ def _pairs(coeff, harmonics: int, scale: float) -> list[list[float]]:
     return [[float(math.hypot(c, s) * scale), float(math.atan2(-s, c))] for c, s in pairs]
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class MeshData:
+    """A tooth-contact file, read and checked once; :meth:`fit` at any torque."""
+
+    path: str
+    columns: dict
+    digest: str  # sha256 of the file: a study that reads it knows when it changed
+
+    @classmethod
+    def read(cls, path) -> MeshData:
+        name = os.fspath(path)
+        columns = _read(path)
+        with open(path, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+        return cls(name, columns, digest)
+
+    @property
+    def torques(self) -> np.ndarray:
+        return np.unique(self.columns[_TORQUE]) if _TORQUE in self.columns else np.zeros(0)
+
+    def fit(self, harmonics: int, pinion_teeth: int, torque: float | None = None) -> MeshFit:
+        """The fitted series (at `torque`, if the file has several; see the module doc)."""
+        return _fit_at(self, harmonics, pinion_teeth, torque)
+
+
 def fit_mesh_data(path, harmonics: int, pinion_teeth: int, torque: float | None = None) -> MeshFit:
     """Fit the file's stiffness and STE curves (at `torque`, if the file has several).
 
@@ -122,20 +150,27 @@ def fit_mesh_data(path, harmonics: int, pinion_teeth: int, torque: float | None 
         MeshDataError: a bad file, too few samples, a torque outside the file's, or a
             stiffness series that is not positive over the mesh cycle.
     """
-    name = os.fspath(path)
+    return MeshData.read(path).fit(harmonics, pinion_teeth, torque)
+
+
+def _fit_at(data: MeshData, harmonics: int, pinion_teeth: int, torque) -> MeshFit:
+    name, columns = data.path, data.columns
     if isinstance(harmonics, bool) or not isinstance(harmonics, int) or harmonics < 1:
         raise MeshDataError(f"mesh data {name}: harmonics must be an integer >= 1")
-    data = _read(path)
-    angle = data["angle"]
-    theta = np.deg2rad(angle) * pinion_teeth if data["angle_unit"] == "deg" else angle
-    torques = np.unique(data[_TORQUE]) if _TORQUE in data else np.zeros(0)
+    angle = columns["angle"]
+    theta = np.deg2rad(angle) * pinion_teeth if columns["angle_unit"] == "deg" else angle
+    torques = data.torques
     groups = (
-        [np.ones(theta.size, bool)] if torques.size == 0 else [data[_TORQUE] == t for t in torques]
+        [np.ones(theta.size, bool)]
+        if torques.size == 0
+        else [columns[_TORQUE] == t for t in torques]
     )
     fits = []
     for rows in groups:
-        k, k_err = _fit(theta[rows], data["stiffness_N_per_m"][rows], harmonics, name, "stiffness")
-        e, e_err = _fit(theta[rows], data["ste_um"][rows] * 1e-6, harmonics, name, "STE")
+        k, k_err = _fit(
+            theta[rows], columns["stiffness_N_per_m"][rows], harmonics, name, "stiffness"
+        )
+        e, e_err = _fit(theta[rows], columns["ste_um"][rows] * 1e-6, harmonics, name, "STE")
         fits.append((k, e, k_err, e_err))
     if torques.size <= 1:
         k, e, k_err, e_err = fits[0]
@@ -160,6 +195,7 @@ def fit_mesh_data(path, harmonics: int, pinion_teeth: int, torque: float | None 
     if not k0 > 0:
         raise MeshDataError(f"mesh data {name}: the mean stiffness is not positive ({k0:g} N/m)")
     return MeshFit(
+        data=data,
         mesh_stiffness=k0,
         stiffness_harmonics=_pairs(k, harmonics, 1.0 / k0),
         ste_harmonics=_pairs(e, harmonics, 1.0),

@@ -100,6 +100,7 @@ class Study:
     rpm: tuple[float, float] | None = None
 
     def __post_init__(self):
+        fit = getattr(self.base, "mesh_fit", None)  # a config Problem read tooth-contact data
         base = _base_system(self.base)
         object.__setattr__(self, "base", base)
         if self.mode not in MODES:
@@ -125,6 +126,9 @@ class Study:
             except ValueError as e:
                 where = ", ".join(f"{p.key}={v:g}" for p, v in zip(params, row, strict=True))
                 raise StudyError(None, f"set {i} ({where}) is not valid: {e}") from None
+        if fit is not None:
+            systems = _refit(fit, params, systems)
+        object.__setattr__(self, "_mesh_digest", None if fit is None else fit.data.digest)
         if self.rpm is not None:
             self._range_from_rpm(base, systems)
         from ..continuation import ContinuationSettingError, make_continuation
@@ -292,6 +296,7 @@ class Study:
             "w_range": [float(self.w_min), float(self.w_max)],
             "n_periods": int(self.n_periods),
             "continuation": cont,
+            "mesh_data_sha256": self._mesh_digest,
         }
 
 
@@ -369,3 +374,39 @@ def _range_keywords(bounds, frequency_range) -> dict:
     if None in rpm or any(k in bounds for k in ("w_min", "w_max")):
         raise ConfigError("config [continuation]: a study range is w_min/w_max or rpm_min/rpm_max")
     return {"rpm": tuple(rpm)}
+
+
+_FROM_MESH_DATA = ("mesh_stiffness", "stiffness_ratio", "stiffness_phase", "ste_amplitude",
+                   "ste_phase", "ste_amp")  # fmt: skip
+
+
+def _refit(fit, params, systems) -> list:
+    """Each set's stiffness and STE series fitted to the tooth-contact file at its own
+    torque (load-dependent k(t) and e(t) in a torque study)."""
+    from ..model import MeshDataError
+
+    clash = [p.key for p in params if p.field in _FROM_MESH_DATA]
+    if clash:
+        raise StudyError(
+            clash[0],
+            "the base set's stiffness and STE come from mesh_data; vary the load instead",
+        )
+    if len(fit.torques) <= 1:
+        return systems
+    harmonics = len(fit.stiffness_harmonics)
+    out = []
+    for i, g in enumerate(systems):
+        torque = g.pinion_torque
+        try:
+            f = fit.data.fit(
+                harmonics, int(g.pinion_teeth), None if torque is None else float(torque)
+            )
+        except MeshDataError as e:
+            raise StudyError(None, f"set {i}: {e}") from None
+        ratio, phase = np.asarray(f.stiffness_harmonics).T
+        amp, ste_phase = np.asarray(f.ste_harmonics).T
+        fields = {x.name: getattr(g, x.name) for x in dataclasses.fields(g)}
+        fields.update(mesh_stiffness=f.mesh_stiffness, stiffness_ratio=ratio,
+                      stiffness_phase=phase, ste_amplitude=amp, ste_phase=ste_phase)  # fmt: skip
+        out.append(type(g)(**fields))
+    return out

@@ -158,3 +158,36 @@ def test_sampled_waveform_as_is_and_its_fit_give_one_orbit_to_the_fit_accuracy(t
     amplitude = float(hj.measure_orbit(model, jnp.asarray(orbit.s)).amplitude)
     assert np.max(np.abs(settled - y)) < 10 * err * max(amplitude, 1.0)
     assert np.max(np.abs(settled - y)) > 1e-9  # the as-is waveform is a different system
+
+
+def test_a_torque_study_refits_the_curves_at_each_set_torque(tmp_path):
+    """examples/mesh_data.csv holds curves at 20, 30 and 45 N m (k0 2.2, 2.5, 2.8e8 N/m):
+    every set of a torque study gets the series of its own torque, the same as a config
+    loaded at that torque."""
+    import shutil
+    from pathlib import Path
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    shutil.copy(examples / "mesh_data.csv", tmp_path / "mesh_data.csv")
+    head = (
+        '[gear]\nbase = "reference"\nmesh_data = "mesh_data.csv"\nmesh_harmonics = 8\n'
+        "pinion_base_radius = 0.02\n"
+    )
+    config = tmp_path / "study.toml"
+    config.write_text(head + "pinion_torque = 30.0\n[study]\npinion_torque = [20.0, 37.5, 45.0]\n")
+    study = hj.Study.from_config(config)
+    k0 = [float(g.mesh_stiffness) for g in study.systems]
+    assert k0 == pytest.approx([2.2e8, 2.65e8, 2.8e8], rel=1e-12)
+    single = tmp_path / "single.toml"
+    single.write_text(head + "pinion_torque = 37.5\n")
+    alone = load_problem(single).gear
+    for field in ("mesh_stiffness", "stiffness_ratio", "stiffness_phase", "ste_amplitude",
+                  "ste_phase", "mean_force"):  # fmt: skip
+        np.testing.assert_allclose(getattr(study.systems[1], field), getattr(alone, field),
+                                   rtol=1e-13, atol=1e-16, err_msg=field)  # fmt: skip
+    config.write_text(head + "pinion_torque = 30.0\n[study]\nmesh_stiffness = [2e8]\n")
+    with pytest.raises(ConfigError, match="come from mesh_data"):
+        hj.Study.from_config(config)
+    config.write_text(head + "pinion_torque = 30.0\n[study]\npinion_torque = [60.0]\n")
+    with pytest.raises(ConfigError, match="set 0: .*outside the file's 20–45 N m"):
+        hj.Study.from_config(config)
