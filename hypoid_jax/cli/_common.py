@@ -80,6 +80,17 @@ def add_frequency_range(p) -> None:
         )
 
 
+def curve(problem, args, cont, w_min: float, w_max: float, progress: bool):
+    """The frequency-response curve of ``--config`` over [w_min, w_max] with period
+    ``--period`` (FrequencyResponseError when it cannot start)."""
+    from ..response import frequency_response
+
+    system = problem.gear if problem.gear is not None else problem.model(w_min)
+    return frequency_response(
+        system, w_min, w_max, continuation=cont, n_periods=args.period, progress=progress
+    )
+
+
 def problem_from_args(args):
     """The Problem of ``--config`` (the reference set without one); ConfigError if bad."""
     from ..model import load_problem

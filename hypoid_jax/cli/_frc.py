@@ -16,6 +16,7 @@ import sys
 from ._common import (
     DEFAULT_OUT,
     add_frequency_range,
+    curve,
     int_at_least,
     output_directory,
     plot_title,
@@ -58,21 +59,12 @@ def add_frc(sub, common) -> None:
 def run_frc(args) -> int:
     from ..continuation import FrequencyResponseError
     from ..model import load_problem
-    from ..response import frequency_response
 
     problem = load_problem(args.config)
     cont, w_min, w_max = range_and_continuation(problem, args)
     output_directory(args.out)
-    system = problem.gear if problem.gear is not None else problem.model(w_min)
     try:
-        response = frequency_response(
-            system,
-            w_min,
-            w_max,
-            continuation=cont,
-            n_periods=args.period,
-            progress=not args.no_progress,
-        )
+        response = curve(problem, args, cont, w_min, w_max, progress=not args.no_progress)
     except FrequencyResponseError as e:
         print(f"hypoid-jax frc: error: {e}", file=sys.stderr)
         return 1

@@ -8,6 +8,7 @@ import sys
 
 from ._common import (
     add_frequency_range,
+    curve,
     int_at_least,
     physical_fields,
     positive_float,
@@ -162,22 +163,14 @@ def _all_orbits(args, problem, shooting) -> int:
     from ..continuation import FrequencyResponseError
     from ..engine import RESULTS
     from ..model import ConfigError
-    from ..response import frequency_response
 
     cont, w_min, w_max = range_and_continuation(problem, args)
     if not w_min <= args.w <= w_max:
         raise ConfigError(f"--w {args.w:g} lies outside the curve's range [{w_min:g}, {w_max:g}]")
-    system = problem.gear if problem.gear is not None else problem.model(w_min)
     head = _head(args, problem)
     try:
-        response = frequency_response(
-            system,
-            w_min,
-            w_max,
-            continuation=cont,
-            n_periods=args.period,
-            progress=not args.no_progress and sys.stderr.isatty(),
-        )
+        progress = not args.no_progress and sys.stderr.isatty()
+        response = curve(problem, args, cont, w_min, w_max, progress)
     except FrequencyResponseError as e:
         write_json({**head, "result": str(e), "orbits": []})
         return 1

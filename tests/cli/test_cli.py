@@ -15,7 +15,6 @@ import sys
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
-import equinox._errors as eqx_errors
 import jax
 import numpy as np
 import pytest
@@ -32,14 +31,6 @@ ZETA, FM_BAR, Z_P = 0.05, 0.3, 11
 KAPPA = [(0.2, 0.0)]  # (k_n/k0, phase)
 STE = [(10e-6 / B, 0.0), (2e-6 / B, 0.0)]  # (e_n/b, phase)
 W = 1.0
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _keep_equinox_error_mode():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("EQX_ON_ERROR", eqx_errors.EQX_ON_ERROR)
-        mp.delenv("HYPOID_JAX_NO_CACHE", raising=False)
-        yield
 
 
 def run_cli(*argv):

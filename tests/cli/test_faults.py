@@ -17,7 +17,6 @@ import textwrap
 import time
 from contextlib import redirect_stderr, redirect_stdout
 
-import equinox._errors as eqx_errors
 import numpy as np
 import pytest
 
@@ -27,14 +26,6 @@ from hypoid_jax.model import load_problem
 
 ZETA, W = 0.05, 1.2
 STE_BAR = [(10.0 / 20.0, 0.0), (2.0 / 20.0, 0.0)]  # the reference STE over its 20 µm
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _keep_equinox_error_mode():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("EQX_ON_ERROR", eqx_errors.EQX_ON_ERROR)
-        mp.delenv("HYPOID_JAX_NO_CACHE", raising=False)
-        yield
 
 
 def run_cli(*argv):
