@@ -6,6 +6,8 @@ from __future__ import annotations
 import functools
 import sys
 
+import numpy as np
+
 from ._common import (
     add_frequency_range,
     curve,
@@ -66,25 +68,35 @@ def add_orbit(sub, common) -> None:
     p.set_defaults(run=_run_orbit)
 
 
-def _solve_orbit(model, n_periods, shooting, transient_periods, guess=None):
-    """find_orbit and measure_orbit in one compiled function (one cache entry)."""
+_MEASURES = ("x_max", "x_min", "amplitude", "mean", "rms", "force_max", "force_min",
+             "accel_max", "regime", "harmonics")  # fmt: skip
+
+
+def _orbit_numbers(model, n_periods, shooting, transient_periods, guess=None) -> dict:
+    """find_orbit and measure_orbit in one compiled function, returning the numbers the
+    command prints as a flat dict of arrays: kept in the export cache, so that a warm run
+    neither traces nor compiles."""
     from ..engine import find_orbit, measure_orbit
 
     orbit = find_orbit(model, guess, n_periods, shooting, transient_periods)
-    measures = measure_orbit(model, orbit.s, n_periods, integrator=shooting.integrator)
-    return orbit, measures
+    m = measure_orbit(model, orbit.s, n_periods, integrator=shooting.integrator)
+    numbers = {k: getattr(orbit, k) for k in ("s", "multipliers", "stable", "det_error",
+                                              "defect", "newton_steps")}  # fmt: skip
+    numbers.update({k: getattr(m, k) for k in _MEASURES})
+    numbers["result"] = orbit.result._value
+    return numbers
 
 
 @functools.cache
 def _orbit_solver():
-    import equinox as eqx
+    from ..engine import exported
 
-    return eqx.filter_jit(_solve_orbit)
+    return exported(_orbit_numbers, returns_dict=True)
 
 
 def _run_orbit(args) -> int:
     from ..continuation import busy
-    from ..engine import RESULTS, Shooting
+    from ..engine import Shooting
 
     problem = problem_from_args(args)
     shooting = Shooting(max_steps=args.max_newton_steps)
@@ -93,8 +105,8 @@ def _run_orbit(args) -> int:
     model = problem.model(args.w)
     clock = not args.no_progress and sys.stderr.isatty()
     with busy("orbit: transient and Newton (the first run compiles)", clock):
-        orbit, m = _orbit_solver()(model, args.period, shooting, args.transient_periods)
-    ok = bool(orbit.result == RESULTS.successful)
+        numbers = _orbit_solver()(model, args.period, shooting, args.transient_periods)
+    ok = _succeeded(numbers)
     start = "transient"
     if not ok and args.transient_periods > 0:
         # A transient that has not settled (light or no damping, long beats) may leave
@@ -102,10 +114,16 @@ def _run_orbit(args) -> int:
         from ..model import linear_state
 
         retry = _orbit_solver()(model, args.period, shooting, 0, linear_state(model))
-        if retry[0].result == RESULTS.successful:
-            (orbit, m), ok, start = retry, True, "linear"
-    write_json({**_head(args, problem), **_record(orbit, m, problem.gear, args.w, start)})
+        if _succeeded(retry):
+            numbers, ok, start = retry, True, "linear"
+    write_json({**_head(args, problem), **_record(numbers, problem.gear, args.w, start)})
     return 0 if ok else 1
+
+
+def _succeeded(numbers) -> bool:
+    from ..engine import RESULTS
+
+    return int(numbers["result"]) == int(RESULTS.successful._value)
 
 
 def _head(args, problem) -> dict:
@@ -121,47 +139,48 @@ def _head(args, problem) -> dict:
     return {"w": args.w, "period": args.period, "source": problem.source, "mesh_fit": mesh}
 
 
-def _record(orbit, m, gear, w, start: str) -> dict:
+def _record(numbers: dict, gear, w, start: str) -> dict:
     """The JSON fields of one orbit (stability null unless it is an isolated orbit)."""
-    from ..engine import REGIME_NAMES, RESULTS
+    import types
 
-    ok = bool(orbit.result == RESULTS.successful)
-    regime = REGIME_NAMES[int(m.regime)]
+    from ..engine import REGIME_NAMES, result_message
+
+    n = {k: np.asarray(v) for k, v in numbers.items()}
+    ok = _succeeded(n)
+    regime = REGIME_NAMES[int(n["regime"])]
     floating = ok and regime == "no_contact"
     # Stability means nothing for a point that is not an orbit; a floating orbit is neutral
     # (multiplier 1: its offset inside the backlash is free).
-    stable = bool(orbit.stable) if ok and not floating else None
+    stable = bool(n["stable"]) if ok and not floating else None
+    measures = types.SimpleNamespace(**{k: n[k] for k in _MEASURES})
     return {
-        "result": RESULTS[orbit.result],
+        "result": result_message(int(n["result"])),
         "start": start,
-        "newton_steps": orbit.newton_steps,
-        "defect": orbit.defect,
-        "s": orbit.s,
-        "multipliers": orbit.multipliers,
+        "newton_steps": n["newton_steps"],
+        "defect": n["defect"],
+        "s": n["s"],
+        "multipliers": n["multipliers"],
         "stable": stable,
-        "det_check": orbit.det_error,
-        "x_max": m.x_max,
-        "x_min": m.x_min,
-        "amplitude": m.amplitude,
-        "x_mean": m.mean,
-        "x_rms": m.rms,
-        "force_max": m.force_max,
-        "force_min": m.force_min,
-        "accel_max": m.accel_max,
+        "det_check": n["det_error"],
+        "x_max": n["x_max"],
+        "x_min": n["x_min"],
+        "amplitude": n["amplitude"],
+        "x_mean": n["mean"],
+        "x_rms": n["rms"],
+        "force_max": n["force_max"],
+        "force_min": n["force_min"],
+        "accel_max": n["accel_max"],
         "regime": regime,
         "note": _FLOATING if floating else None,
-        "harmonics": m.harmonics,
-        **physical_fields(m, gear, w),
+        "harmonics": n["harmonics"],
+        **physical_fields(measures, gear, w),
     }
 
 
 def _all_orbits(args, problem, shooting) -> int:
     """Every period-N orbit of the frequency-response curve at ω̄ = W (folds make several
     coexist inside a hysteresis band), each corrected by Newton at exactly W."""
-    import numpy as np
-
     from ..continuation import FrequencyResponseError
-    from ..engine import RESULTS
     from ..model import ConfigError
 
     cont, w_min, w_max = range_and_continuation(problem, args)
@@ -182,14 +201,14 @@ def _all_orbits(args, problem, shooting) -> int:
             continue
         t = (args.w - a[2]) / (b[2] - a[2])
         guess = a[:2] + t * (b[:2] - a[:2])
-        orbit, m = _orbit_solver()(model, args.period, shooting, 0, guess)
-        if orbit.result != RESULTS.successful:
+        numbers = _orbit_solver()(model, args.period, shooting, 0, guess)
+        if not _succeeded(numbers):
             continue
-        s = np.asarray(orbit.s)
+        s = np.asarray(numbers["s"])
         if any(np.max(np.abs(s - other)) < 1e-6 for other in seen):
             continue
         seen.append(s)
-        orbits.append(_record(orbit, m, problem.gear, args.w, "curve"))
+        orbits.append(_record(numbers, problem.gear, args.w, "curve"))
     orbits.sort(key=lambda r: -float(r["amplitude"]))
     result = "successful" if orbits else "the curve does not pass this ω̄"
     write_json({**head, "result": result, "curve": response.result, "orbits": orbits})

@@ -50,7 +50,7 @@ from ._measures import (  # noqa: E402
     physical_measures,
 )
 from ._orbit_statistics import N_HARMONICS  # noqa: E402
-from ._results import RESULTS  # noqa: E402
+from ._results import RESULTS, result_message  # noqa: E402
 from ._shooting import (  # noqa: E402
     Orbit,
     Shooting,

@@ -48,10 +48,15 @@ def _cache_dir() -> Path | None:
 
 
 class exported:
-    """`fn(state, *rest) -> state'` with the same structure, jitted and export-cached."""
+    """`fn(state, *rest) -> state'` with the same structure, jitted and export-cached.
 
-    def __init__(self, fn):
+    With ``returns_dict=True``, `fn(*args)` returns instead a flat dict of arrays (a
+    structure the export format keeps), e.g. the numbers a command prints.
+    """
+
+    def __init__(self, fn, returns_dict: bool = False):
         self.fn = fn
+        self.returns_dict = returns_dict
         self.jitted = eqx.filter_jit(fn)
         self._calls = {}
         functools.update_wrapper(self, fn)
@@ -77,11 +82,13 @@ class exported:
             self._calls[key] = call
         if call is False:
             return self.jitted(*args)
-        state_dynamic, state_static = eqx.partition(args[0], eqx.is_array)
         # Commit every input to the default device, as the outputs of `call` are: a fresh
         # (uncommitted) state and a returned (committed) one would otherwise lower to two
         # modules and compile twice.
         out = call(*jax.device_put(leaves, jax.devices()[0]))
+        if self.returns_dict:
+            return out
+        state_dynamic, state_static = eqx.partition(args[0], eqx.is_array)
         return eqx.combine(jax.tree.unflatten(jax.tree.structure(state_dynamic), out), state_static)
 
     def _load_or_export(self, directory, key, leaves, treedef, static):
@@ -92,11 +99,12 @@ class exported:
                     return export.deserialize(bytearray(path.read_bytes())).call
                 except Exception:  # noqa: BLE001 - a damaged entry (truncated): export anew
                     path.unlink(missing_ok=True)
-            fn = self.fn
+            fn, returns_dict = self.fn, self.returns_dict
 
             def flat(*flat_leaves):
                 args = eqx.combine(jax.tree.unflatten(treedef, flat_leaves), static)
-                return jax.tree.leaves(eqx.filter(fn(*args), eqx.is_array))
+                out = fn(*args)
+                return dict(out) if returns_dict else jax.tree.leaves(eqx.filter(out, eqx.is_array))
 
             specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
             module = export.export(jax.jit(flat))(*specs)

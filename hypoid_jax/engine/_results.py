@@ -11,3 +11,13 @@ class RESULTS(eqx.Enumeration):
     nonfinite = "non-finite values appeared"
     step_too_small = "continuation step fell below the minimum after repeated failures"
     capacity_reached = "the branch buffer is full"
+
+
+def result_message(code: int) -> str:
+    """The message of a RESULTS code given as a plain integer (e.g. read back from a file
+    or an exported function's outputs)."""
+    for name in RESULTS._name_to_item:
+        item = getattr(RESULTS, name)
+        if int(item._value) == int(code):
+            return RESULTS[item]
+    raise ValueError(f"not a RESULTS code: {code!r}")

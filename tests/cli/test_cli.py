@@ -237,20 +237,25 @@ def _env(**extra):
 
 
 def test_entry_point_with_gear_example_matches_builtin_and_fills_cache(reference, tmp_path):
-    proc = subprocess.run(
-        [*_entry_point(), "orbit", "--w", str(W), "--config", str(EXAMPLES / "reference.toml")],
-        capture_output=True,
-        text=True,
-        env=_env(XDG_CACHE_HOME=str(tmp_path)),
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
-    r = json.loads(proc.stdout)
+    def run():
+        proc = subprocess.run(
+            [*_entry_point(), "orbit", "--w", str(W), "--config", str(EXAMPLES / "reference.toml")],
+            capture_output=True,
+            text=True,
+            env=_env(XDG_CACHE_HOME=str(tmp_path)),
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+        return json.loads(proc.stdout)
+
+    r = run()
     assert r["source"].endswith("reference.toml")
     for key in ("s", "x_max", "x_min", "dte_pp_um", "max_mesh_force_N", "rpm", "multipliers"):
         np.testing.assert_allclose(r[key], reference[key], rtol=1e-12, atol=1e-13, err_msg=key)
-    cached = [p.name for p in (tmp_path / "hypoid_jax" / "jax").iterdir()]
-    assert any("_solve_orbit" in name for name in cached), cached
+    (module,) = (tmp_path / "hypoid_jax" / "jax" / "exported").glob("_orbit_numbers-*.jaxexport")
+    stamp = module.stat().st_mtime_ns
+    assert run() == r  # a second process loads the exported solver: same numbers
+    assert module.stat().st_mtime_ns == stamp
 
 
 def test_entry_point_bad_config_one_line_no_traceback(tmp_path):
