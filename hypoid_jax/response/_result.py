@@ -202,6 +202,10 @@ class FrequencyResponse:
         frequency). Physical columns are NaN without a gear set; with a parameter other
         than ω̄ its values come first, in a column of its name.
         """
+        return self._frame.copy()  # built once: the files and every plot read it
+
+    @functools.cached_property
+    def _frame(self):
         import pandas as pd
 
         b, n = self.branch, self.n_points
@@ -218,6 +222,10 @@ class FrequencyResponse:
 
     def _special_columns(self) -> dict:
         """All point columns of the special points, plus type, surface, flags."""
+        return dict(self._special_cols)
+
+    @functools.cached_property
+    def _special_cols(self) -> dict:
         sp, k = self.special, int(self.special.n)
         measures = _rows(sp.measures, k)
         cols = _point_columns(
