@@ -23,7 +23,6 @@ import math
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
@@ -40,7 +39,7 @@ from ..continuation import (
 from ..engine import RESULTS, Integrator, Shooting, period_map, settle, static_equilibrium
 from ..model import Model
 from ..response import Sweep, detect_period
-from ._chaos import _is_int, _positive, step_grid
+from ._chaos import LANES, _is_int, _positive, step_grid
 
 MATCH_TOL = 1e-6  # max-norm distance of two shot orbits counted as the same orbit
 COARSE_TOL = 2.0  # a branch state farther than this (max-norm) is not shot from
@@ -169,7 +168,8 @@ def _record(model: Model, y0, n_transient, n_record: int, integrator: Integrator
 @eqx.filter_jit
 def _grid_strobes(model, y0s, n_transient, n_record: int, integrator):
     """Strobes (N, R + 1, 2) and result codes (N,) of transients from each initial state."""
-    return jax.vmap(lambda y: _record(model, y, n_transient, n_record, integrator))(y0s)
+    one = lambda y: _record(model, y, n_transient, n_record, integrator)  # noqa: E731
+    return lax.map(one, y0s, batch_size=LANES)
 
 
 def grid_attractors(

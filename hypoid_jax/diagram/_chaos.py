@@ -57,6 +57,12 @@ class SweepSettings:
         return step_grid(w_min, w_max, self.step)
 
 
+LANES = 4  # integrations vmapped together: a vmapped batch runs as long as its slowest
+# member (chaotic ones switch most), so 16 frequencies in lax.map batches of 4 take half
+# the time of one vmap of 16 (0.43 vs 0.88 s, same numbers bit for bit; 1 at a time differs
+# by rounding, which chaos amplifies to ~6e-3 in λ1, and was not taken)
+
+
 def step_grid(w_min: float, w_max: float, step: float) -> np.ndarray:
     """Evenly spaced ω̄ from w_min to w_max, about `step` apart (at least the two ends)."""
     n = max(2, int(round((w_max - w_min) / step)) + 1)
@@ -204,7 +210,7 @@ def _lyapunov_batch(model, ws, y0s, n_periods: int, n_transient: int, integrator
         half = ly.history[n_periods // 2 - 1]
         return ly.exponents, half, ly.sum_error, ly.result == RESULTS.successful
 
-    return jax.vmap(one)(ws, y0s)
+    return jax.lax.map(lambda a: one(*a), (ws, y0s), batch_size=LANES)
 
 
 def lyapunov_scan(
