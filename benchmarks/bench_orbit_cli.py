@@ -56,11 +56,15 @@ def main() -> None:
     base.pop("HYPOID_JAX_NO_CACHE", None)
     with tempfile.TemporaryDirectory() as cache:
         env = {**base, "XDG_CACHE_HOME": cache}
-        imports = [timed([sys.executable, "-c", "import hypoid_jax"], env) for _ in range(args.reps)]
+        imports = [
+            timed([sys.executable, "-c", "import hypoid_jax"], env) for _ in range(args.reps)
+        ]
         cold = timed(orbit, env)
         warm = [timed(orbit, env) for _ in range(args.reps)]
         off = [timed([*orbit, "--no-cache"], env) for _ in range(args.reps)]
-    scipy = [timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], base) for _ in range(args.reps)]
+    scipy = [
+        timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], base) for _ in range(args.reps)
+    ]
 
     def row(name, xs):
         xs = xs if isinstance(xs, list) else [xs]
