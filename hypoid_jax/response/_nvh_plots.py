@@ -11,6 +11,7 @@ from matplotlib.lines import Line2D
 from ._plotting import (
     _BRANCH_COLOUR,
     _DOWN_COLOUR,
+    _PRIORITY,
     _UP_COLOUR,
     LABELS,
     _draw_branch,
@@ -21,8 +22,6 @@ from ._plotting import (
 SWEEPS = {"up": ("path_up", _UP_COLOUR, "run-up"), "down": ("path_down", _DOWN_COLOUR, "run-down")}
 _PATH_LINE = {"linewidth": 4.0, "alpha": 0.55, "solid_capstyle": "butt"}
 GRID = 600  # speeds sampled along a sweep for the order map
-# the special point a stable segment ends at, by priority (as hypoid_jax.response._hysteresis)
-_END_PRIORITY = ("fold", "period_doubling", "neimark_sacker", "branch_point", "grazing")
 
 
 def _rpm_of(response):
@@ -59,8 +58,9 @@ def sweep_legs(response, sweep: str, column: str):
         hits = [m for m in np.nonzero(sp_bracket == bracket)[0] if np.isfinite(sp_v[m])]
         if not hits:
             return float(values[k])
-        m = min(hits, key=lambda m: _END_PRIORITY.index(sp_kind[m]) if sp_kind[m] in _END_PRIORITY
-                else len(_END_PRIORITY))  # fmt: skip
+        # the special point a stable segment ends at, by the sweep rule's priority
+        m = min(hits, key=lambda m: _PRIORITY.index(sp_kind[m]) if sp_kind[m] in _PRIORITY
+                else len(_PRIORITY))  # fmt: skip
         if sp_w[m] == w[k]:
             return float(sp_v[m])
         t = (end - w[k]) / (sp_w[m] - w[k])
