@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import hashlib
+import io
 import math
 import os
 
@@ -60,13 +62,9 @@ class MeshFit:
     data: MeshData | None = dataclasses.field(default=None, repr=False, compare=False)
 
 
-def _read(path) -> dict[str, np.ndarray]:
-    name = os.fspath(path)
+def _parse(name: str, raw: bytes) -> dict[str, np.ndarray]:
     try:
-        with open(path, encoding="utf-8", newline="") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise MeshDataError(f"mesh data {name}: cannot read: {e.strerror}") from None
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
     except UnicodeDecodeError as e:
         raise MeshDataError(f"mesh data {name}: not UTF-8 text ({e.reason})") from None
     if len(rows) < 2:
@@ -129,10 +127,12 @@ class MeshData:
     @classmethod
     def read(cls, path) -> MeshData:
         name = os.fspath(path)
-        columns = _read(path)
-        with open(path, "rb") as f:
-            digest = hashlib.sha256(f.read()).hexdigest()
-        return cls(name, columns, digest)
+        try:
+            with open(path, "rb") as f:
+                raw = f.read()
+        except OSError as e:
+            raise MeshDataError(f"mesh data {name}: cannot read: {e.strerror}") from None
+        return cls(name, _parse(name, raw), hashlib.sha256(raw).hexdigest())
 
     @property
     def torques(self) -> np.ndarray:
@@ -142,36 +142,45 @@ class MeshData:
         """The fitted series (at `torque`, if the file has several; see the module doc)."""
         return _fit_at(self, harmonics, pinion_teeth, torque)
 
+    @functools.cache  # noqa: B019 - one per file and setting; a study asks once per set
+    def curve_fits(self, harmonics: int, pinion_teeth: int) -> list[tuple]:
+        """(stiffness coefficients, STE coefficients, their errors) of every curve, in
+        torque order (one entry without a torque column)."""
+        if isinstance(harmonics, bool) or not isinstance(harmonics, int) or harmonics < 1:
+            raise MeshDataError(f"mesh data {self.path}: harmonics must be an integer >= 1")
+        columns, name = self.columns, self.path
+        angle = columns["angle"]
+        theta = np.deg2rad(angle) * pinion_teeth if columns["angle_unit"] == "deg" else angle
+        torques = self.torques
+        groups = (
+            [np.ones(theta.size, bool)]
+            if torques.size == 0
+            else [columns[_TORQUE] == t for t in torques]
+        )
+        fits = []
+        for rows in groups:
+            k, k_err = _fit(
+                theta[rows], columns["stiffness_N_per_m"][rows], harmonics, name, "stiffness"
+            )
+            e, e_err = _fit(theta[rows], columns["ste_um"][rows] * 1e-6, harmonics, name, "STE")
+            fits.append((k, e, k_err, e_err))
+        return fits
+
 
 def fit_mesh_data(path, harmonics: int, pinion_teeth: int, torque: float | None = None) -> MeshFit:
     """Fit the file's stiffness and STE curves (at `torque`, if the file has several).
 
     Raises:
-        MeshDataError: a bad file, too few samples, a torque outside the file's, or a
-            stiffness series that is not positive over the mesh cycle.
+        MeshDataError: a bad file, too few samples, a torque outside the file's, or a mean
+            stiffness that is not positive (a series that is not positive over the whole
+            mesh cycle is refused where the gear set is built).
     """
     return MeshData.read(path).fit(harmonics, pinion_teeth, torque)
 
 
 def _fit_at(data: MeshData, harmonics: int, pinion_teeth: int, torque) -> MeshFit:
-    name, columns = data.path, data.columns
-    if isinstance(harmonics, bool) or not isinstance(harmonics, int) or harmonics < 1:
-        raise MeshDataError(f"mesh data {name}: harmonics must be an integer >= 1")
-    angle = columns["angle"]
-    theta = np.deg2rad(angle) * pinion_teeth if columns["angle_unit"] == "deg" else angle
-    torques = data.torques
-    groups = (
-        [np.ones(theta.size, bool)]
-        if torques.size == 0
-        else [columns[_TORQUE] == t for t in torques]
-    )
-    fits = []
-    for rows in groups:
-        k, k_err = _fit(
-            theta[rows], columns["stiffness_N_per_m"][rows], harmonics, name, "stiffness"
-        )
-        e, e_err = _fit(theta[rows], columns["ste_um"][rows] * 1e-6, harmonics, name, "STE")
-        fits.append((k, e, k_err, e_err))
+    name, torques = data.path, data.torques
+    fits = data.curve_fits(harmonics, pinion_teeth)
     if torques.size <= 1:
         k, e, k_err, e_err = fits[0]
     else:
