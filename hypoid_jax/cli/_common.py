@@ -80,12 +80,18 @@ def add_frequency_range(p) -> None:
         )
 
 
+def start_system(problem, w_min: float):
+    """What a curve-based command continues: the physical gear set, else the model at the
+    range start."""
+    return problem.gear if problem.gear is not None else problem.model(w_min)
+
+
 def curve(problem, args, cont, w_min: float, w_max: float, progress: bool):
     """The frequency-response curve of ``--config`` over [w_min, w_max] with period
     ``--period`` (FrequencyResponseError when it cannot start)."""
     from ..response import frequency_response
 
-    system = problem.gear if problem.gear is not None else problem.model(w_min)
+    system = start_system(problem, w_min)
     return frequency_response(
         system, w_min, w_max, continuation=cont, n_periods=args.period, progress=progress
     )

@@ -39,6 +39,7 @@ from ._common import (
     output_directory,
     range_and_continuation,
     source_lines,
+    start_system,
 )
 
 DEFAULT_OUT = "diagram_out"
@@ -162,7 +163,7 @@ def run_diagram(args) -> int:
         options["max_period"] = args.max_period
     cont, w_min, w_max = range_and_continuation(problem, args)
     output_directory(args.out)
-    system = problem.gear if problem.gear is not None else problem.model(w_min)
+    system = start_system(problem, w_min)
     try:
         diagram = bifurcation_diagram(
             system, w_min, w_max, continuation=cont, progress=not args.no_progress, **options

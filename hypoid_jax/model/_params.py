@@ -201,10 +201,9 @@ class GearParameters(eqx.Module):
     pinion_base_radius: float | None = eqx.field(static=True, default=None)
 
     def __repr__(self) -> str:
-        text = _values_repr(self, _GEAR_REPR)
-        if self.pinion_base_radius is not None and text.endswith(")"):
-            text = f"{text[:-1]}, pinion_base_radius={self.pinion_base_radius * 1e3:.6g} mm)"
-        return text
+        known = self.pinion_base_radius is not None
+        radius = (("pinion_base_radius", 1e3, " mm"),) if known else ()
+        return _values_repr(self, _GEAR_REPR + radius)
 
     @property
     def pinion_torque(self):

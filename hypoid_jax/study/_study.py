@@ -153,7 +153,9 @@ class Study:
 
         if not isinstance(base, GearParameters):
             raise StudyError("rpm", "needs a physical base (a [gear] table or GearParameters)")
-        if (self.w_min, self.w_max) != (0.2, 2.0):
+        from ..continuation import DEFAULT_RANGE
+
+        if (self.w_min, self.w_max) != DEFAULT_RANGE:
             raise StudyError("rpm", "give the range as w_min/w_max or as rpm, not both")
         try:
             lo, hi = (float(r) for r in self.rpm)
@@ -214,7 +216,7 @@ class Study:
             ConfigError: a bad file, a bad [continuation] table, or a bad [study] entry
                 (the message names the key).
         """
-        from ..continuation import continuation_table, frequency_range
+        from ..continuation import continuation_table
         from ..model import ConfigError, load_problem
 
         problem = load_problem(path)
@@ -226,7 +228,7 @@ class Study:
                 problem.extra["study"],
                 root=Path(path).parent,
                 base=problem,
-                **_range_keywords(bounds, frequency_range),
+                **_range_keywords(bounds),
                 continuation=settings,
             )
         except StudyError as e:
@@ -362,9 +364,10 @@ def _number(v):
     return v
 
 
-def _range_keywords(bounds, frequency_range) -> dict:
+def _range_keywords(bounds) -> dict:
     """Study keywords of a [continuation] range: rpm=(a, b) when given in rpm (a pair, so
     that every set is checked to share the scale), else w_min/w_max."""
+    from ..continuation import frequency_range
     from ..model import ConfigError
 
     rpm = [bounds.get(k) for k in ("rpm_min", "rpm_max")]
