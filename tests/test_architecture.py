@@ -14,7 +14,8 @@ RANK = {
     "diagram": 4,
     "study": 4,
     "design": 4,
-    "cli": 5,
+    "operating_map": 5,
+    "cli": 6,
 }
 ISOLATED = {"reference"}  # the independent implementation imports no other wing
 WINGS = set(RANK) | ISOLATED

@@ -6,7 +6,14 @@ processes (or Dask) with a store that resumes after a kill, and the `StudyResult
 wings.
 """
 
-from ._parameters import StudyError
+from ._parameters import (
+    StudyError,
+    StudyParameter,
+    applied,
+    apply,
+    parse_parameter,
+    value_of,
+)
 from ._result import StudyResult, load_study
 from ._run import DEFAULT_CHUNK, DEFAULT_WORKERS, run_study
 from ._study import Study

@@ -217,6 +217,18 @@ def _set(tree, field: str, harmonic: int | None, value: float):
     return eqx.tree_at(lambda t: getattr(t, field), tree, new)
 
 
+def applied(system: GearParameters | Model, param: StudyParameter, value):
+    """`system` with one parameter set to `value` (user units), traceable in `value`: no
+    validation (the caller checks the values it allows, e.g. a map's range ends)."""
+    si = value * param.scale
+    if isinstance(system, GearParameters) and param.derived:
+        b = system.half_backlash
+        if param.field == "Fm":
+            return _set(system, "mean_force", None, si * system.mesh_stiffness * b)
+        return _set(system, "ste_amplitude", param.harmonic, si * b)  # ste_amp: ē_n = e_n/b
+    return _set(system, param.field, param.harmonic, si)
+
+
 def apply(base: GearParameters | Model, values: dict[StudyParameter, float]):
     """The base set with the given values (user units) applied, validated.
 
@@ -226,15 +238,20 @@ def apply(base: GearParameters | Model, values: dict[StudyParameter, float]):
     system = base
     ordered = sorted(values.items(), key=lambda kv: kv[0].derived)
     for param, value in ordered:
-        si = param.to_si(value)
-        if isinstance(system, GearParameters) and param.derived:
-            b = float(system.half_backlash)
-            if param.field == "Fm":
-                system = _set(system, "mean_force", None, si * float(system.mesh_stiffness) * b)
-            else:  # ste_amp: ē_n = e_n / b
-                system = _set(system, "ste_amplitude", param.harmonic, si * b)
-        else:
-            system = _set(system, param.field, param.harmonic, si)
+        system = applied(system, param, float(value))
     # tree_at skips __check_init__: rebuild through the constructor to validate.
     fields = {f.name: getattr(system, f.name) for f in dataclasses.fields(system)}
     return type(system)(**fields)
+
+
+def value_of(system: GearParameters | Model, param: StudyParameter) -> float:
+    """The parameter's value in `system`, in the user's units (the inverse of `applied`)."""
+    if isinstance(system, GearParameters) and param.derived:
+        b = float(system.half_backlash)
+        if param.field == "Fm":
+            return float(system.Fm_bar)
+        return float(np.asarray(system.ste_amplitude)[param.harmonic - 1]) / b
+    value = np.asarray(getattr(system, param.field), dtype=float)
+    if param.harmonic is not None:
+        value = value[param.harmonic - 1]
+    return float(value) / param.scale

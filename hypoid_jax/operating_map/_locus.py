@@ -1,0 +1,275 @@
+"""Pseudo-arclength continuation of one locus in (s, ω̄, q), with its events.
+
+The host loop is short: each step is one compiled correction (`correct`), and the loop
+adapts the step, orients the tangent, and watches the test functions between consecutive
+points:
+
+    p extremum     t_q changes sign (a fold locus turning in p: a hysteresis loop or an
+                   isola is born or dies there)
+    cusp           t_q and t_ω̄ change sign together (the curve in (s, ω̄, q) is smooth but
+                   its (ω̄, p) shadow has a cusp: two fold loci meet, the pair of folds of the
+                   one-parameter curve coalesces)
+    grazing        x_min ∓ 1 changes sign on a fold or period-doubling locus: its orbit
+                   changes contact regime (a grazing–fold or grazing–flip point)
+    base crossing  q changes sign (used to see that a start point lies on a traced locus)
+
+Each event is refined along the arclength by the Illinois method on converged points.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..continuation import FOLD, PERIOD_DOUBLING
+from ._correct import correct, start_borders
+from ._defining import LocusProblem, borders
+
+W, Q = 2, 3  # indices of ω̄ and q in z
+
+
+@dataclasses.dataclass(frozen=True)
+class LocusSettings:
+    """Step control of a locus (arclength in z = [X, X', ω̄, q])."""
+
+    ds: float = 0.02
+    ds_min: float = 1e-5
+    ds_max: float = 0.08
+    max_points: int = 400
+    min_turn: float = 0.9  # smallest accepted cosine between consecutive tangents
+    refine_tol: float = 1e-10
+
+
+@dataclasses.dataclass
+class Event:
+    type: str  # "p_extremum", "cusp", "grazing_fold", "grazing_flip", "base"
+    index: int  # lies between points index − 1 and index
+    z: np.ndarray
+    surface: str | None = None
+    precision: float = float("nan")
+    converged: bool = True
+
+
+@dataclasses.dataclass
+class Run:
+    """One direction of a locus from its start."""
+
+    z: list = dataclasses.field(default_factory=list)
+    tangent: list = dataclasses.field(default_factory=list)
+    multipliers: list = dataclasses.field(default_factory=list)
+    amplitude: list = dataclasses.field(default_factory=list)
+    x_min: list = dataclasses.field(default_factory=list)
+    events: list = dataclasses.field(default_factory=list)
+    end: str = ""
+
+
+class _Tracer:
+    def __init__(self, problem: LocusProblem, settings: LocusSettings, box):
+        self.problem, self.settings = problem, settings
+        self.box = box  # ((w_lo, w_hi), (q_lo, q_hi))
+        self.evaluations = 0
+
+    def correct(self, z, row, target, b, c):
+        self.evaluations += 1
+        out = correct(self.problem, *(np.asarray(v, dtype=float) for v in (z, row, target, b, c)))
+        return out
+
+    def tangent(self, jacobian, previous):
+        _, _, vt = np.linalg.svd(np.asarray(jacobian))
+        t = vt[-1]
+        return -t if t @ previous < 0 else t
+
+    def along(self, z_a, t_a, sigma, b, c):
+        """The converged point at arclength σ from z_a along t_a (None if it fails)."""
+        pred = z_a + sigma * t_a
+        out = self.correct(pred, t_a, t_a @ pred, b, c)
+        return out if bool(out.converged) else None
+
+    def pinned(self, z, index, value, b, c):
+        """The converged point with z[index] = value (a range end, or the start's q)."""
+        row = np.zeros(4)
+        row[index] = 1.0
+        z = np.array(z, dtype=float)
+        z[index] = value
+        out = self.correct(z, row, value, b, c)
+        return out if bool(out.converged) else None
+
+
+def _tests(problem: LocusProblem, z, t, x_min) -> dict[str, float]:
+    tests = {"t_q": t[Q], "t_w": t[W], "base": z[Q]}
+    if problem.kind in (FOLD, PERIOD_DOUBLING):  # their orbits change contact regime
+        tests["contact_loss"] = x_min - 1.0
+        tests["back_flank"] = x_min + 1.0
+    return tests
+
+
+def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
+    """Illinois on σ ∈ (0, h) for the test `name` between z_a (f_a) and σ = h (f_b)."""
+    lo, hi, flo, fhi = 0.0, h, f_a, f_b
+    best, width = None, h
+    for _ in range(30):
+        sigma = (lo * fhi - hi * flo) / (fhi - flo)
+        if not lo < sigma < hi:
+            sigma = 0.5 * (lo + hi)
+        out = tracer.along(z_a, t_a, sigma, b, c)
+        if out is None:
+            return best, width, False
+        t = tracer.tangent(out.point.jacobian, t_a)
+        f = _tests(tracer.problem, np.asarray(out.z), t, float(out.point.x_min))[name]
+        best = out
+        if np.sign(f) == np.sign(flo):
+            width, lo, flo, fhi = abs(sigma - lo), sigma, f, 0.5 * fhi
+        else:
+            width, hi, fhi, flo = abs(hi - sigma), sigma, f, 0.5 * flo
+        if f == 0 or min(width, hi - lo) < tracer.settings.refine_tol:
+            return best, min(width, hi - lo), True
+    return best, hi - lo, False
+
+
+def _events(tracer, index, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
+    problem = tracer.problem
+    changed = {k for k in tests_a if np.sign(tests_a[k]) * np.sign(tests_b[k]) < 0}
+    found = []
+    if "t_q" in changed and "t_w" in changed:
+        todo = [("cusp", "t_w", None)]
+    elif "t_q" in changed:
+        todo = [("p_extremum", "t_q", None)]
+    else:
+        todo = []
+    kind_name = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
+    todo += [(kind_name, s, s) for s in ("contact_loss", "back_flank") if s in changed]
+    if "base" in changed:
+        todo.append(("base", "base", None))
+    for type_, test, surface in todo:
+        out, width, ok = _refine(tracer, test, z_a, t_a, h, tests_a[test], tests_b[test], b, c)
+        if out is not None:
+            found.append(Event(type_, index, np.asarray(out.z), surface, width, ok))
+    return found
+
+
+def _inside(box, z) -> tuple[bool, int | None, float | None]:
+    (w_lo, w_hi), (q_lo, q_hi) = box
+    for index, lo, hi in ((Q, q_lo, q_hi), (W, w_lo, w_hi)):
+        if z[index] < lo:
+            return False, index, lo
+        if z[index] > hi:
+            return False, index, hi
+    return True, None, None
+
+
+def _record(run: Run, out, t):
+    run.z.append(np.asarray(out.z))
+    run.tangent.append(t)
+    run.multipliers.append(np.asarray(out.point.multipliers))
+    run.amplitude.append(float(out.point.amplitude))
+    run.x_min.append(float(out.point.x_min))
+
+
+def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
+    """Follow the locus from a converged start (a Correction) along the tangent t0."""
+    s = tracer.settings
+    run = Run()
+    z, t, out = np.asarray(start.z), t0, start
+    _record(run, out, t)
+    tests = _tests(tracer.problem, z, t, float(out.point.x_min))
+    h = s.ds
+    while True:
+        if len(run.z) >= s.max_points:
+            run.end = "capacity (max_points)"
+            return run
+        new = tracer.along(z, t, h, b, c)
+        t_new = None if new is None else tracer.tangent(new.point.jacobian, t)
+        if new is None or t_new @ t < s.min_turn:
+            h *= 0.5
+            if h < s.ds_min:
+                _ended(tracer.problem, run, z)
+                return run
+            continue
+        z_new = np.asarray(new.z)
+        inside, index, bound = _inside(tracer.box, z_new)
+        if not inside:
+            edge = tracer.pinned(z_new, index, bound, b, c)
+            if edge is not None:
+                _record(run, edge, tracer.tangent(edge.point.jacobian, t))
+            run.end = "left the p range" if index == Q else "left the ω̄ window"
+            return run
+        tests_new = _tests(tracer.problem, z_new, t_new, float(new.point.x_min))
+        run.events += _events(tracer, len(run.z), z, t, h, tests, tests_new, b, c)
+        _record(run, new, t_new)
+        if stop_near is not None and len(run.z) > 3:
+            if np.linalg.norm(z_new - stop_near) < 1.5 * h and t_new @ t0 > 0:
+                run.end = "closed (an isola in the (ω̄, p) plane)"
+                return run
+        b, c = _new_borders(tracer.problem, new)
+        z, t, tests = z_new, t_new, tests_new
+        iterations = int(new.iterations)
+        h = min(h * 1.5, s.ds_max) if iterations <= 3 else (h * 0.6 if iterations >= 6 else h)
+
+
+GRAZING_END = 1e-6  # |x_min ∓ 1| at a locus' last point that makes its end a grazing
+
+
+def _ended(problem: LocusProblem, run: Run, z):
+    """Why the corrector fails: at a fold or flip whose orbit grazes a surface (a
+    grazing–fold or grazing–flip point, past which the condition is met only through the
+    grazing, non-smoothly), or for no reason seen."""
+    x_min = run.x_min[-1]
+    surface = None
+    if problem.kind in (FOLD, PERIOD_DOUBLING):
+        for name, level in (("contact_loss", 1.0), ("back_flank", -1.0)):
+            if abs(x_min - level) < GRAZING_END:
+                surface = name
+    if surface is None:
+        run.end = "step too small (the corrector fails: the locus may end here)"
+        return
+    type_ = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
+    run.events.append(
+        Event(
+            type_,
+            len(run.z) - 1,
+            z,
+            surface,
+            abs(x_min - (1.0 if surface == "contact_loss" else -1.0)),
+            False,
+        )
+    )
+    run.end = (
+        f"{type_.replace('_', '–')} point ({surface.replace('_', ' ')}): the orbit"
+        " grazes there, and beyond it the condition holds only through the grazing"
+    )
+
+
+def _new_borders(problem, out):
+    phi = np.asarray(out.point.jacobian[:2, :2]) + np.eye(2)
+    shift = -1.0 if problem.kind == FOLD else 1.0
+    b, c = borders(phi + shift * np.eye(2))
+    return np.asarray(b), np.asarray(c)
+
+
+def trace_locus(problem: LocusProblem, z_start, box, settings: LocusSettings = LocusSettings()):
+    """Both directions of the locus through z_start = [s, ω̄, q].
+
+    Returns (points, events, ends, evaluations): the runs joined into one ordered curve
+    (the backward run reversed), events re-indexed on it, and the two end reasons."""
+    tracer = _Tracer(problem, settings, box)
+    b, c = (np.asarray(v) for v in start_borders(problem, np.asarray(z_start, dtype=float)))
+    start = tracer.pinned(z_start, Q, float(z_start[Q]), b, c)
+    if start is None:
+        return None, [], ("the start point does not converge on the locus",) * 2, 1
+    t = tracer.tangent(start.point.jacobian, np.eye(4)[Q])
+    forward = trace_direction(tracer, start, t, b, c, stop_near=np.asarray(start.z))
+    if forward.end.startswith("closed"):
+        backward = Run(end=forward.end)
+        backward.z = []
+    else:
+        backward = trace_direction(tracer, start, -t, b, c)
+    return forward, backward, tracer.evaluations
+
+
+def solve_pinned(problem: LocusProblem, guess, q) -> float | None:
+    """ω̄ of the locus point with q fixed, corrected from `guess` (None if it fails)."""
+    guess = np.asarray(guess, dtype=float)
+    b, c = (np.asarray(v) for v in start_borders(problem, guess))
+    out = _Tracer(problem, LocusSettings(), None).pinned(guess, Q, q, b, c)
+    return None if out is None else float(out.z[W])

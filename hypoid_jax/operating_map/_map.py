@@ -1,0 +1,183 @@
+"""`operating_map`: every fold, period-doubling and grazing locus of a system in (ω̄, p).
+
+The one-parameter curve at the base value of p gives the starts (its refined, certified
+special points); each is continued both ways in (ω̄, p) by its defining system until it
+leaves the box or ends, and a start that an earlier locus already passed through is not
+traced again.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..continuation import (
+    FOLD,
+    GRAZING_BACK,
+    GRAZING_LOSS,
+    GRAZING_SURFACE,
+    PERIOD_DOUBLING,
+    Continuation,
+    progress_bar,
+)
+from ..model import GearParameters, Model
+from ..response import frequency_response
+from ..study import StudyError, apply, parse_parameter, value_of
+from ._defining import LocusProblem
+from ._locus import LocusSettings, trace_locus
+from ._result import Locus, OperatingMap
+
+TYPES = {
+    FOLD: "fold",
+    PERIOD_DOUBLING: "period_doubling",
+    GRAZING_LOSS: "grazing",
+    GRAZING_BACK: "grazing",
+}
+_SAME_START = 1e-6  # |Δω̄| within which a locus' base crossing is that start point
+
+
+def _check_range(system, param, p_range) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in p_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"p_range must be two numbers (min, max), got {p_range!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ValueError(f"p_range must be finite with min < max, got {p_range!r}")
+    for value in (lo, hi):
+        try:
+            apply(system, {param: value})
+        except ValueError as error:
+            raise StudyError(
+                param.key, f"{value:g} gives no valid parameter set: {error}"
+            ) from None
+    return lo, hi
+
+
+def _seeds(base, lo, hi, n) -> list[float]:
+    """The base value first (the user's curve), then n values at the centres of n equal
+    parts of the range (none on its ends, where a set may sit on a boundary)."""
+    return [base, *(lo + (k + 0.5) * (hi - lo) / n for k in range(n))]
+
+
+def _starts(response, kinds):
+    """(kind, z0 without q) of each usable special point: converged, certified, smooth."""
+    rows = response.special_points_table()
+    sp = response.special
+    out = []
+    for i, row in enumerate(rows):
+        kind = int(sp.kind[i])
+        if kind not in kinds or not row["converged"] or not row["certified"]:
+            continue
+        if row["grazing_induced"]:  # a transition at a grazing, not a smooth fold or flip
+            continue
+        out.append((kind, np.asarray(sp.u[i], dtype=float)))
+    return out
+
+
+def operating_map(
+    system: GearParameters | Model,
+    param: str,
+    p_range,
+    w_range=(0.2, 2.0),
+    *,
+    types=("fold", "period_doubling", "grazing"),
+    continuation: Continuation | None = None,
+    settings: LocusSettings | None = None,
+    seeds: int = 4,
+    progress: bool = True,
+) -> OperatingMap:
+    """The period-1 loci of folds, period doublings and grazings in (ω̄, p).
+
+    Args:
+        system: the base set (GearParameters, or a Model for non-dimensional parameters).
+        param: the varied parameter, named as a study names it (``"Fm"``, ``"zeta"``,
+            ``"stiffness_amp_1"`` for a Model; ``"mean_force"``, ``"pinion_torque"``,
+            ``"half_backlash_um"``, ``"Fm_bar"``, ... for GearParameters), in its units.
+        p_range: (p_min, p_max); must contain the base set's value, where the loci start.
+        w_range: the ω̄ window.
+        types: which loci to trace.
+        continuation: integration settings of the one-parameter curve and of the loci.
+        settings: step control of the loci.
+        seeds: one-parameter curves are computed at the base value and at this many
+            more values evenly inside p_range; every special point of each that no locus
+            traced so far passes through starts a new locus. A locus that crosses none of
+            these values (an island in the (ω̄, p) plane between them) is not found.
+        progress: show a bar over the seed curves.
+
+    Returns:
+        An OperatingMap (`.to_dataframe()`, `.codim2_points()`, `.plot()`, `.save()`).
+
+    Raises:
+        StudyError: an unknown parameter, or a range end that is not a valid set.
+        ValueError: a bad range, or a base value outside it.
+    """
+    p = parse_parameter(param, system)
+    p_lo, p_hi = _check_range(system, p, p_range)
+    base = value_of(system, p)
+    if not p_lo <= base <= p_hi:
+        raise ValueError(
+            f"the base value {param} = {base:g} lies outside p_range ({p_lo:g}, {p_hi:g}):"
+            " the loci start from the curve at the base value"
+        )
+    unknown = set(types) - {"fold", "period_doubling", "grazing"}
+    if unknown:
+        raise ValueError(
+            f"unknown locus types {sorted(unknown)}; use fold, period_doubling, grazing"
+        )
+    kinds = {k for k, name in TYPES.items() if name in types}
+    w_lo, w_hi = (float(v) for v in w_range)
+    started = time.perf_counter()
+    settings = settings or LocusSettings()
+    scale = p_hi - p_lo
+    box = ((w_lo, w_hi), ((p_lo - base) / scale, (p_hi - base) / scale))
+    loci: list[Locus] = []
+    responses = []
+    evaluations = 0
+    bar = progress_bar(
+        total=len(_seeds(base, p_lo, p_hi, seeds)),
+        desc="seed curves",
+        unit="curve",
+        disable=not progress,
+    )
+    try:
+        for p_seed in _seeds(base, p_lo, p_hi, seeds):
+            seed_system = apply(system, {p: p_seed})
+            response = frequency_response(
+                seed_system, w_lo, w_hi, continuation=continuation, progress=False
+            )
+            responses.append(response)
+            cont = response.continuation
+            bar.update(1)
+            known = None
+            for kind, u in _starts(response, kinds):
+                if known is None:  # where the loci traced so far cross this seed's p
+                    known = [(l.type, l.surface, w) for l in loci for w in l.solve_at(p_seed)]
+                name, surface = TYPES[kind], GRAZING_SURFACE.get(kind)
+                if any(
+                    t == name and f == surface and abs(w - u[2]) < _SAME_START for t, f, w in known
+                ):
+                    continue
+                problem = LocusProblem.create(system, p, kind, 1, base, scale, cont)
+                q_seed = (p_seed - base) / scale
+                forward, backward, n = trace_locus(problem, np.array([*u, q_seed]), box, settings)
+                evaluations += n
+                if forward is None:
+                    continue
+                locus = Locus.join(len(loci), name, surface, 1, problem, forward, backward)
+                loci.append(locus)
+                known += [(name, surface, w) for w in locus.solve_at(p_seed)]
+    finally:
+        bar.close()
+    return OperatingMap(
+        system=system,
+        param=p,
+        p_range=(p_lo, p_hi),
+        w_range=(w_lo, w_hi),
+        base_value=base,
+        loci=loci,
+        responses=tuple(responses),
+        seeds=tuple(_seeds(base, p_lo, p_hi, seeds)),
+        evaluations=evaluations,
+        seconds=time.perf_counter() - started,
+    )

@@ -1,0 +1,61 @@
+"""The picture of an operating map: ω̄ (and pinion rpm) against p, the loci as lines."""
+
+from __future__ import annotations
+
+import numpy as np
+
+_STYLE = {  # (type, surface): (colour, line style, label)
+    ("fold", None): ("tab:red", "-", "fold (jump)"),
+    ("period_doubling", None): ("tab:blue", "-", "period doubling"),
+    ("grazing", "contact_loss"): ("tab:green", "--", "grazing: contact loss"),
+    ("grazing", "back_flank"): ("tab:purple", "--", "grazing: back-flank impact"),
+}
+_MARKERS = {
+    "cusp": ("k", "*", "cusp"),
+    "p_extremum": ("k", "o", "locus extremum in p"),
+    "grazing_fold": ("tab:orange", "D", "grazing–fold"),
+    "grazing_flip": ("tab:cyan", "D", "grazing–flip"),
+}
+
+
+def plot_map(omap, ax=None, title=None):
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
+    else:
+        fig = ax.figure
+    seen = set()
+    for locus in omap.loci:
+        colour, style, label = _STYLE[(locus.type, locus.surface)]
+        ax.plot(
+            locus.w, locus.p, style, color=colour, lw=1.6, label=None if label in seen else label
+        )
+        seen.add(label)
+    for point in omap.codim2_points():
+        colour, marker, label = _MARKERS[point["type"]]
+        ax.plot(
+            point["w"],
+            point["p"],
+            marker,
+            color=colour,
+            ms=7,
+            mec="k",
+            label=None if label in seen else label,
+        )
+        seen.add(label)
+    ax.axhline(omap.base_value, color="0.6", lw=0.8, ls=":")
+    ax.set_xlim(*omap.w_range)
+    ax.set_ylim(*omap.p_range)
+    ax.set_xlabel("frequency ratio ω̄ = ω_m/ω_n")
+    unit = "" if omap.param.unit == "-" else f" ({omap.param.unit})"
+    ax.set_ylabel(f"{omap.param.key}{unit}")
+    gear = omap.gear
+    if gear is not None and omap.param.field not in ("mass", "mesh_stiffness", "pinion_teeth"):
+        to_rpm = lambda w: np.asarray(gear.pinion_rpm(np.asarray(w)))  # noqa: E731
+        to_w = lambda r: np.asarray(gear.w_from_rpm(np.asarray(r)))  # noqa: E731
+        ax.secondary_xaxis("top", functions=(to_rpm, to_w)).set_xlabel("pinion speed (rpm)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"Operating map: period-1 loci over {omap.param.key}")
+    ax.grid(alpha=0.3)
+    return fig, ax
