@@ -23,6 +23,7 @@ from ..engine import configure_cache, env_flag, errors_as_nan
 from ._common import Parser, common_options
 from ._diagram import add_diagram
 from ._frc import add_frc
+from ._map import add_map
 from ._orbit import add_orbit
 from ._sensitivity import add_sensitivity
 from ._study import add_study
@@ -74,4 +75,4 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-_COMMANDS = (add_orbit, add_frc, add_sensitivity, add_study, add_diagram)
+_COMMANDS = (add_orbit, add_frc, add_sensitivity, add_study, add_diagram, add_map)

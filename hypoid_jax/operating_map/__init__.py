@@ -8,5 +8,5 @@ study (parameter names), response, continuation, engine and model wings.
 """
 
 from ._locus import LocusSettings
-from ._map import operating_map
+from ._map import MapError, operating_map
 from ._result import Locus, LocusEvent, OperatingMap

@@ -19,6 +19,7 @@ where X' = 0, so its location carries no first-order term.
 """
 
 import dataclasses
+import functools
 
 import equinox as eqx
 import jax
@@ -37,17 +38,21 @@ _SHIFT = {FOLD: -1.0, PERIOD_DOUBLING: 1.0}  # Φ + shift·I
 class LocusProblem(eqx.Module):
     """One locus type of one system: what F(z) needs besides z.
 
+    Every study parameter enters its set affinely (a field set to p in SI units, or to
+    p·k0·b for F̄m of a physical set, ...), so the set at p is origin + p·direction: the
+    parameter is data, not code, and one compiled corrector serves every parameter.
+
     Attributes:
-        base: the base set (GearParameters or Model); p replaces one of its values.
-        param: the varied parameter (static), in the user's units.
+        origin, direction: the set at p = 0 and its derivative in p (GearParameters or
+            Model pytrees).
         kind: FOLD, PERIOD_DOUBLING, GRAZING_LOSS or GRAZING_BACK (static).
         n_periods: period of the branch, in forcing periods (static).
         p0, p_scale: p = p0 + q·p_scale.
         cont: integration settings (second-order for fold and period-doubling loci).
     """
 
-    base: GearParameters | Model
-    param: StudyParameter = eqx.field(static=True)
+    origin: GearParameters | Model
+    direction: GearParameters | Model
     kind: int = eqx.field(static=True)
     n_periods: int = eqx.field(static=True)
     p0: Float[Array, ""]
@@ -55,19 +60,21 @@ class LocusProblem(eqx.Module):
     cont: Continuation
 
     @classmethod
-    def create(cls, base, param, kind, n_periods, p0, p_scale, cont: Continuation):
+    def create(cls, base, param: StudyParameter, kind, n_periods, p0, p_scale, cont):
         if kind in _SHIFT and not cont.integrator.differentiate_roots:
             integrator = dataclasses.replace(cont.integrator, differentiate_roots=True)
             cont = dataclasses.replace(cont, integrator=integrator)
-        return cls(
-            base, param, kind, n_periods, jnp.asarray(p0, float), jnp.asarray(p_scale, float), cont
-        )
+        origin = applied(base, param, 0.0)
+        direction = jax.tree.map(jnp.subtract, applied(base, param, 1.0), origin)
+        as_float = functools.partial(jnp.asarray, dtype=float)
+        return cls(origin, direction, kind, n_periods, as_float(p0), as_float(p_scale), cont)
 
     def p(self, q):
         return self.p0 + q * self.p_scale
 
     def model(self, z) -> Model:
-        system = applied(self.base, self.param, self.p(z[3]))
+        p = self.p(z[3])
+        system = jax.tree.map(lambda o, d: o + p * d, self.origin, self.direction)
         if isinstance(system, GearParameters):
             return system.to_model(z[2])
         return system.with_w(z[2])

@@ -250,13 +250,13 @@ def _new_borders(problem, out):
 def trace_locus(problem: LocusProblem, z_start, box, settings: LocusSettings = LocusSettings()):
     """Both directions of the locus through z_start = [s, ω̄, q].
 
-    Returns (points, events, ends, evaluations): the runs joined into one ordered curve
-    (the backward run reversed), events re-indexed on it, and the two end reasons."""
+    Returns (forward, backward, corrections): the two Runs (None, None when the start
+    does not converge on the locus) and the number of compiled corrections used."""
     tracer = _Tracer(problem, settings, box)
     b, c = (np.asarray(v) for v in start_borders(problem, np.asarray(z_start, dtype=float)))
     start = tracer.pinned(z_start, Q, float(z_start[Q]), b, c)
     if start is None:
-        return None, [], ("the start point does not converge on the locus",) * 2, 1
+        return None, None, 1  # the start does not converge on the locus
     t = tracer.tangent(start.point.jacobian, np.eye(4)[Q])
     forward = trace_direction(tracer, start, t, b, c, stop_near=np.asarray(start.z))
     if forward.end.startswith("closed"):

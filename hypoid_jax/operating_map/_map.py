@@ -19,7 +19,10 @@ from ..continuation import (
     GRAZING_SURFACE,
     PERIOD_DOUBLING,
     Continuation,
+    NamedBranch,
+    certify,
     progress_bar,
+    switch_tree,
 )
 from ..model import GearParameters, Model
 from ..response import frequency_response
@@ -34,6 +37,12 @@ TYPES = {
     GRAZING_LOSS: "grazing",
     GRAZING_BACK: "grazing",
 }
+
+
+class MapError(ValueError):
+    """Bad arguments of an operating map (raised before any computation)."""
+
+
 _SAME_START = 1e-6  # |Δω̄| within which a locus' base crossing is that start point
 
 
@@ -41,9 +50,9 @@ def _check_range(system, param, p_range) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in p_range)
     except (TypeError, ValueError):
-        raise ValueError(f"p_range must be two numbers (min, max), got {p_range!r}") from None
+        raise MapError(f"p_range must be two numbers (min, max), got {p_range!r}") from None
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-        raise ValueError(f"p_range must be finite with min < max, got {p_range!r}")
+        raise MapError(f"p_range must be finite with min < max, got {p_range!r}")
     for value in (lo, hi):
         try:
             apply(system, {param: value})
@@ -60,18 +69,27 @@ def _seeds(base, lo, hi, n) -> list[float]:
     return [base, *(lo + (k + 0.5) * (hi - lo) / n for k in range(n))]
 
 
-def _starts(response, kinds):
-    """(kind, z0 without q) of each usable special point: converged, certified, smooth."""
-    rows = response.special_points_table()
-    sp = response.special
+def _starts(branch, certificates, kinds):
+    """(kind, u) of each usable special point of a branch: converged, certified, smooth
+    (a grazing-induced transition is no fold or flip of a smooth locus)."""
+    sp = branch.special
     out = []
-    for i, row in enumerate(rows):
+    for i in range(int(sp.n)):
         kind = int(sp.kind[i])
-        if kind not in kinds or not row["converged"] or not row["certified"]:
-            continue
-        if row["grazing_induced"]:  # a transition at a grazing, not a smooth fold or flip
-            continue
-        out.append((kind, np.asarray(sp.u[i], dtype=float)))
+        usable = bool(sp.converged[i]) and bool(certificates.certified[i])
+        if kind in kinds and usable and not bool(certificates.grazing_induced[i]):
+            out.append((kind, np.asarray(sp.u[i], dtype=float)))
+    return out
+
+
+def _branches(response, cont, max_period: int):
+    """(branch, certificates) of the seed curve and of its period-doubled descendants up
+    to max_period."""
+    out = [(response.branch, response.special_certificates)]
+    if max_period >= 2:
+        root = NamedBranch("P1", response.branch)
+        for named in switch_tree([root], cont, max_period, {"P1"}):
+            out.append((named.branch, certify(named.branch)))
     return out
 
 
@@ -84,10 +102,11 @@ def operating_map(
     types=("fold", "period_doubling", "grazing"),
     continuation: Continuation | None = None,
     settings: LocusSettings | None = None,
+    max_period: int = 1,
     seeds: int = 4,
     progress: bool = True,
 ) -> OperatingMap:
-    """The period-1 loci of folds, period doublings and grazings in (ω̄, p).
+    """The loci of folds, period doublings and grazings in (ω̄, p).
 
     Args:
         system: the base set (GearParameters, or a Model for non-dimensional parameters).
@@ -99,6 +118,8 @@ def operating_map(
         types: which loci to trace.
         continuation: integration settings of the one-parameter curve and of the loci.
         settings: step control of the loci.
+        max_period: also the loci of the period-doubled branches (switched at each seed
+            curve's period doublings, recursively) up to this period.
         seeds: one-parameter curves are computed at the base value and at this many
             more values evenly inside p_range; every special point of each that no locus
             traced so far passes through starts a new locus. A locus that crosses none of
@@ -110,23 +131,31 @@ def operating_map(
 
     Raises:
         StudyError: an unknown parameter, or a range end that is not a valid set.
-        ValueError: a bad range, or a base value outside it.
+        MapError: a bad range, a base value outside it, bad types or max_period.
     """
     p = parse_parameter(param, system)
     p_lo, p_hi = _check_range(system, p, p_range)
     base = value_of(system, p)
     if not p_lo <= base <= p_hi:
-        raise ValueError(
+        raise MapError(
             f"the base value {param} = {base:g} lies outside p_range ({p_lo:g}, {p_hi:g}):"
             " the loci start from the curve at the base value"
         )
     unknown = set(types) - {"fold", "period_doubling", "grazing"}
     if unknown:
-        raise ValueError(
-            f"unknown locus types {sorted(unknown)}; use fold, period_doubling, grazing"
-        )
+        raise MapError(f"unknown locus types {sorted(unknown)}; use fold, period_doubling, grazing")
     kinds = {k for k, name in TYPES.items() if name in types}
-    w_lo, w_hi = (float(v) for v in w_range)
+    for name, value in (("max_period", max_period), ("seeds", seeds)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < (name == "max_period"):
+            raise MapError(
+                f"{name} must be an integer >= {int(name == 'max_period')}, got {value!r}"
+            )
+    try:
+        w_lo, w_hi = (float(v) for v in w_range)
+    except (TypeError, ValueError):
+        raise MapError(f"w_range must be two numbers (min, max), got {w_range!r}") from None
+    if not 0 < w_lo < w_hi:
+        raise MapError(f"w_range must satisfy 0 < min < max, got {w_range!r}")
     started = time.perf_counter()
     settings = settings or LocusSettings()
     scale = p_hi - p_lo
@@ -150,23 +179,30 @@ def operating_map(
             cont = response.continuation
             bar.update(1)
             known = None
-            for kind, u in _starts(response, kinds):
-                if known is None:  # where the loci traced so far cross this seed's p
-                    known = [(l.type, l.surface, w) for l in loci for w in l.solve_at(p_seed)]
-                name, surface = TYPES[kind], GRAZING_SURFACE.get(kind)
-                if any(
-                    t == name and f == surface and abs(w - u[2]) < _SAME_START for t, f, w in known
-                ):
-                    continue
-                problem = LocusProblem.create(system, p, kind, 1, base, scale, cont)
-                q_seed = (p_seed - base) / scale
-                forward, backward, n = trace_locus(problem, np.array([*u, q_seed]), box, settings)
-                evaluations += n
-                if forward is None:
-                    continue
-                locus = Locus.join(len(loci), name, surface, 1, problem, forward, backward)
-                loci.append(locus)
-                known += [(name, surface, w) for w in locus.solve_at(p_seed)]
+            for branch, certificates in _branches(response, cont, max_period):
+                n_periods = branch.n_periods
+                for kind, u in _starts(branch, certificates, kinds):
+                    if known is None:  # where the loci traced so far cross this seed's p
+                        known = [
+                            (l.type, l.surface, l.period, w)
+                            for l in loci
+                            for w in l.solve_at(p_seed)
+                        ]
+                    name, surface = TYPES[kind], GRAZING_SURFACE.get(kind)
+                    key = (name, surface, n_periods)
+                    if any(k[:3] == key and abs(k[3] - u[2]) < _SAME_START for k in known):
+                        continue
+                    problem = LocusProblem.create(system, p, kind, n_periods, base, scale, cont)
+                    z0 = np.array([*u, (p_seed - base) / scale])
+                    forward, backward, n = trace_locus(problem, z0, box, settings)
+                    evaluations += n
+                    if forward is None:
+                        continue
+                    locus = Locus.join(
+                        len(loci), name, surface, n_periods, problem, forward, backward
+                    )
+                    loci.append(locus)
+                    known += [(*key, w) for w in locus.solve_at(p_seed)]
     finally:
         bar.close()
     return OperatingMap(

@@ -197,6 +197,37 @@ class OperatingMap:
             f" {len(self.codim2_points())} codimension-two points)"
         )
 
+    def summary(self) -> str:
+        """A printable table of the loci and the codimension-two points."""
+        unit = "" if self.param.unit == "-" else f" {self.param.unit}"
+        lines = [
+            f"Operating map over ω̄ {self.w_range[0]:g}–{self.w_range[1]:g} and {self.param.key}"
+            f" {self.p_range[0]:g}–{self.p_range[1]:g}{unit} (seed curves at"
+            f" {', '.join(f'{v:.4g}' for v in self.seeds)}): {len(self.loci)} loci,"
+            f" {self.evaluations} corrections, {self.seconds:.1f} s",
+            f"  {'id':>3} {'type':<28} {'P':>2} {'points':>6} {'ω̄ range':>17}"
+            f" {'p range':>21}  ends",
+        ]
+        for l in self.loci:
+            name = l.type + (f" ({l.surface})" if l.surface else "")
+            lines.append(
+                f"  {l.id:>3} {name:<28} {l.period:>2} {len(l.w):>6} {l.w.min():8.4f}–"
+                f"{l.w.max():<8.4f} {l.p.min():10.4g}–{l.p.max():<10.4g}  {l.ends[0]}; {l.ends[1]}"
+            )
+        points = self.codim2_points()
+        if points:
+            lines.append("  codimension-two points (and extrema of loci in p):")
+            for pt in points:
+                meets = ", ".join(str(i) for i in pt["loci"])
+                surface = f" ({pt['surface']})" if pt["surface"] else ""
+                refined = "" if pt["converged"] else "  (at the locus end, not refined)"
+                lines.append(
+                    f"    {pt['type'] + surface:<28} ω̄ {pt['w']:.6f}  {self.param.key}"
+                    f" {pt['p']:.6g}  on loci {meets}{refined}"
+                )
+        lines.append("  Neimark–Sacker loci cannot occur here (det Φ = exp(−2ζnT) < 1).")
+        return "\n".join(lines)
+
     def to_dataframe(self):
         """One row per locus point (see the README's loci.csv columns)."""
         import pandas as pd

@@ -151,6 +151,11 @@ class FrequencyResponse:
         )
 
     @property
+    def special_certificates(self) -> Certificates:
+        """The special points' Certificates (certified, reason, grazing_induced, ...)."""
+        return self._certificates
+
+    @property
     def all_certified(self) -> bool:
         """Every special point passed its certificate."""
         return bool(np.all(self._certificates.certified))
