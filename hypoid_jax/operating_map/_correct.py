@@ -11,7 +11,6 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from ..continuation import FOLD
 from ..engine import monodromy
 from ._defining import LocusProblem, Point, borders, evaluate
 
@@ -61,5 +60,4 @@ def start_borders(problem: LocusProblem, z):
     """Border vectors at a start point: the singular vectors of Φ ∓ I there (a grazing
     locus does not use them)."""
     phi, _ = monodromy(problem.model(z), z[:2], problem.n_periods, problem.cont.integrator)
-    shift = -1.0 if problem.kind == FOLD else 1.0
-    return borders(phi + shift * jnp.eye(2))
+    return borders(phi + problem.offset * jnp.eye(2))

@@ -32,7 +32,8 @@ from ..model import GearParameters, Model
 from ..study import StudyParameter, applied
 
 KINDS = (FOLD, PERIOD_DOUBLING, GRAZING_LOSS, GRAZING_BACK)
-_SHIFT = {FOLD: -1.0, PERIOD_DOUBLING: 1.0}  # Φ + shift·I
+_OFFSET = {FOLD: -1.0, PERIOD_DOUBLING: 1.0}  # Φ + offset·I
+_LEVEL = {GRAZING_LOSS: 1.0, GRAZING_BACK: -1.0}  # x_min − level
 
 
 class LocusProblem(eqx.Module):
@@ -45,7 +46,10 @@ class LocusProblem(eqx.Module):
     Attributes:
         origin, direction: the set at p = 0 and its derivative in p (GearParameters or
             Model pytrees).
-        kind: FOLD, PERIOD_DOUBLING, GRAZING_LOSS or GRAZING_BACK (static).
+        bordered: a fold or period-doubling locus (static): g is the bordered scalar of
+            Φ + offset·I (offset −1 for a fold, +1 for a period doubling); otherwise a
+            grazing, g = x_min − offset (+1 contact loss, −1 back flank). The offset is
+            data, so that folds and flips share one compiled corrector, as grazings do.
         n_periods: period of the branch, in forcing periods (static).
         p0, p_scale: p = p0 + q·p_scale.
         cont: integration settings (second-order for fold and period-doubling loci).
@@ -53,7 +57,8 @@ class LocusProblem(eqx.Module):
 
     origin: GearParameters | Model
     direction: GearParameters | Model
-    kind: int = eqx.field(static=True)
+    bordered: bool = eqx.field(static=True)
+    offset: Float[Array, ""]
     n_periods: int = eqx.field(static=True)
     p0: Float[Array, ""]
     p_scale: Float[Array, ""]
@@ -61,13 +66,24 @@ class LocusProblem(eqx.Module):
 
     @classmethod
     def create(cls, base, param: StudyParameter, kind, n_periods, p0, p_scale, cont):
-        if kind in _SHIFT and not cont.integrator.differentiate_roots:
+        bordered = kind in _OFFSET
+        if bordered and not cont.integrator.differentiate_roots:
             integrator = dataclasses.replace(cont.integrator, differentiate_roots=True)
             cont = dataclasses.replace(cont, integrator=integrator)
         origin = applied(base, param, 0.0)
         direction = jax.tree.map(jnp.subtract, applied(base, param, 1.0), origin)
         as_float = functools.partial(jnp.asarray, dtype=float)
-        return cls(origin, direction, kind, n_periods, as_float(p0), as_float(p_scale), cont)
+        offset = as_float(_OFFSET[kind] if bordered else _LEVEL[kind])
+        return cls(
+            origin, direction, bordered, offset, n_periods, as_float(p0), as_float(p_scale), cont
+        )
+
+    @property
+    def kind(self) -> int:
+        """FOLD, PERIOD_DOUBLING, GRAZING_LOSS or GRAZING_BACK (host side)."""
+        if self.bordered:
+            return FOLD if float(self.offset) < 0 else PERIOD_DOUBLING
+        return GRAZING_LOSS if float(self.offset) > 0 else GRAZING_BACK
 
     def p(self, q):
         return self.p0 + q * self.p_scale
@@ -111,21 +127,20 @@ def evaluate(problem: LocusProblem, z, border_b, border_c) -> Point:
     def defect(z_):
         model = problem.model(z_)
         s = z_[:2]
-        if problem.kind in _SHIFT:
+        if problem.bordered:
 
             def end(s_):
                 flow = measured_period(model, s_, n, cont.integrator)
                 return flow.y, flow
 
             phi, flow = jax.jacfwd(end, has_aux=True)(s)
-            a = phi + _SHIFT[problem.kind] * jnp.eye(2)
+            a = phi + problem.offset * jnp.eye(2)
             g = bordered_scalar(a, border_b, border_c)
             measures = measures_from_flow(model, flow, n, cont.integrator)
         else:
             flow = measured_period(model, s, n, cont.integrator)
             measures = measures_from_flow(model, flow, n, cont.integrator)
-            surface = 1.0 if problem.kind == GRAZING_LOSS else -1.0
-            g = measures.x_min - surface
+            g = measures.x_min - problem.offset
         f = jnp.concatenate([flow.y - s, g[None]])
         return f, (f, flow, measures)
 

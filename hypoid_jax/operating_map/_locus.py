@@ -242,8 +242,7 @@ def _ended(problem: LocusProblem, run: Run, z):
 
 def _new_borders(problem, out):
     phi = np.asarray(out.point.jacobian[:2, :2]) + np.eye(2)
-    shift = -1.0 if problem.kind == FOLD else 1.0
-    b, c = borders(phi + shift * np.eye(2))
+    b, c = borders(phi + float(problem.offset) * np.eye(2))
     return np.asarray(b), np.asarray(c)
 
 

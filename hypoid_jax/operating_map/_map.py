@@ -43,7 +43,8 @@ class MapError(ValueError):
     """Bad arguments of an operating map (raised before any computation)."""
 
 
-_SAME_START = 1e-6  # |Δω̄| within which a locus' base crossing is that start point
+_SAME_START = 1e-6  # |Δω̄| within which a locus' crossing of a seed's p is that start
+_NO_SUBHARMONIC = 1e-6  # |lowest subharmonic| of X below which period 2n is period n
 
 
 def _check_range(system, param, p_range) -> tuple[float, float]:
@@ -77,6 +78,10 @@ def _starts(branch, certificates, kinds):
     for i in range(int(sp.n)):
         kind = int(sp.kind[i])
         usable = bool(sp.converged[i]) and bool(certificates.certified[i])
+        # A branch of period 2n passing through its period-n parent (its subharmonic gone)
+        # is that orbit traced twice: its folds and flips are the parent's loci.
+        if branch.n_periods > 1 and abs(complex(sp.measures.first_bin[i])) < _NO_SUBHARMONIC:
+            usable = False
         if kind in kinds and usable and not bool(certificates.grazing_induced[i]):
             out.append((kind, np.asarray(sp.u[i], dtype=float)))
     return out

@@ -107,7 +107,7 @@ class Locus:
     def slope(self) -> np.ndarray:
         """dω̄/dp along the locus (inf where the locus turns in p)."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return self.tangent[:, 2] / (self.tangent[:, 3] / self.p_scale)
+            return self.tangent[:, 2] / (self.tangent[:, 3] * self.p_scale)  # q = (p − p0)/scale
 
     def crossings(self, p_value: float) -> list[float]:
         """ω̄ where the locus crosses p = p_value (linear between its points)."""
