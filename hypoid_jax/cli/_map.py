@@ -58,6 +58,14 @@ def add_map(sub, common) -> None:
         " special points start loci (default 4)",
     )
     p.add_argument(
+        "--shade",
+        type=int_at_least(0),
+        default=12,
+        metavar="ROWS",
+        help="shade map.png by what a slow sweep meets, from ROWS one-parameter curves"
+        " evenly over the p range (default 12; 0: no shading)",
+    )
+    p.add_argument(
         "--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder (default {DEFAULT_OUT})"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -83,6 +91,7 @@ def run_map(args) -> int:
             continuation=cont,
             max_period=args.max_period,
             seeds=args.seeds,
+            shade=args.shade,
             progress=not args.no_progress,
         )
     except (StudyError, MapError) as e:

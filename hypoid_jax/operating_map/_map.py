@@ -29,6 +29,7 @@ from ..response import frequency_response
 from ..study import StudyError, apply, parse_parameter, value_of
 from ._defining import LocusProblem
 from ._locus import LocusSettings, trace_locus
+from ._regions import sweep_regions
 from ._result import Locus, OperatingMap
 
 TYPES = {
@@ -109,6 +110,7 @@ def operating_map(
     settings: LocusSettings | None = None,
     max_period: int = 1,
     seeds: int = 4,
+    shade: int = 0,
     progress: bool = True,
 ) -> OperatingMap:
     """The loci of folds, period doublings and grazings in (ω̄, p).
@@ -129,6 +131,9 @@ def operating_map(
             more values evenly inside p_range; every special point of each that no locus
             traced so far passes through starts a new locus. A locus that crosses none of
             these values (an island in the (ω̄, p) plane between them) is not found.
+        shade: compute the regions of what a slow sweep meets (`.regions`, shaded by
+            `.plot()`) on this many one-parameter curves evenly over p_range (0: none;
+            each curve costs about as much as a seed curve).
         progress: show a bar over the seed curves.
 
     Returns:
@@ -150,7 +155,7 @@ def operating_map(
     if unknown:
         raise MapError(f"unknown locus types {sorted(unknown)}; use fold, period_doubling, grazing")
     kinds = {k for k, name in TYPES.items() if name in types}
-    for name, value in (("max_period", max_period), ("seeds", seeds)):
+    for name, value in (("max_period", max_period), ("seeds", seeds), ("shade", shade)):
         if isinstance(value, bool) or not isinstance(value, int) or value < (name == "max_period"):
             raise MapError(
                 f"{name} must be an integer >= {int(name == 'max_period')}, got {value!r}"
@@ -210,6 +215,9 @@ def operating_map(
                     known += [(*key, w) for w in locus.solve_at(p_seed)]
     finally:
         bar.close()
+    regions = None
+    if shade:
+        regions = sweep_regions(system, p, (p_lo, p_hi), (w_lo, w_hi), shade, continuation)
     return OperatingMap(
         system=system,
         param=p,
@@ -220,5 +228,6 @@ def operating_map(
         responses=tuple(responses),
         seeds=tuple(_seeds(base, p_lo, p_hi, seeds)),
         evaluations=evaluations,
+        regions=regions,
         seconds=time.perf_counter() - started,
     )

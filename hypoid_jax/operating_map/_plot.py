@@ -18,6 +18,44 @@ _MARKERS = {
 }
 
 
+_REGION_COLOURS = ("#ffffff", "#d9f0d3", "#e7d4e8", "#fde0c5", "#d1e5f0")
+
+
+def _shade(ax, omap):
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from ._regions import REGION_NAMES
+
+    r = omap.regions
+    code = np.ma.masked_less(r.code, 0)
+    dp = (r.p[-1] - r.p[0]) / max(len(r.p) - 1, 1)
+    extent = (r.w[0], r.w[-1], r.p[0] - dp / 2, r.p[-1] + dp / 2)
+    ax.imshow(
+        code,
+        origin="lower",
+        aspect="auto",
+        extent=extent,
+        interpolation="nearest",
+        cmap=ListedColormap(_REGION_COLOURS),
+        vmin=-0.5,
+        vmax=4.5,
+        zorder=0,
+    )
+    present = sorted(set(np.unique(code.compressed()).tolist()))
+    handles = [
+        Patch(facecolor=_REGION_COLOURS[k], edgecolor="0.6", label=REGION_NAMES[k]) for k in present
+    ]
+    ax.figure.legend(
+        handles=handles,
+        loc="outside lower center",
+        ncols=3,
+        fontsize=8,
+        title=f"what a slow up/down sweep meets ({len(r.p)} curves)",
+        title_fontsize=8,
+    )
+
+
 def plot_map(omap, ax=None, title=None):
     import matplotlib.pyplot as plt
 
@@ -25,11 +63,16 @@ def plot_map(omap, ax=None, title=None):
         fig, ax = plt.subplots(figsize=(8, 5.5), layout="constrained")
     else:
         fig = ax.figure
+    if omap.regions is not None:
+        _shade(ax, omap)
     seen = set()
     for locus in omap.loci:
         colour, style, label = _STYLE[(locus.type, locus.surface)]
+        width = 1.6
+        if locus.period > 1:  # thinner, dash-dotted: the loci of period-n orbits
+            style, width, label = "-.", 1.0, f"{label} (period {locus.period})"
         ax.plot(
-            locus.w, locus.p, style, color=colour, lw=1.6, label=None if label in seen else label
+            locus.w, locus.p, style, color=colour, lw=width, label=None if label in seen else label
         )
         seen.add(label)
     for point in omap.codim2_points():
@@ -56,6 +99,8 @@ def plot_map(omap, ax=None, title=None):
         to_w = lambda r: np.asarray(gear.w_from_rpm(np.asarray(r)))  # noqa: E731
         ax.secondary_xaxis("top", functions=(to_rpm, to_w)).set_xlabel("pinion speed (rpm)")
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(title or f"Operating map: period-1 loci over {omap.param.key}")
+    periods = sorted({locus.period for locus in omap.loci}) or [1]
+    which = "period-1" if periods == [1] else f"period-{'/'.join(map(str, periods))}"
+    ax.set_title(title or f"Operating map: {which} loci over ω̄ and {omap.param.key}")
     ax.grid(alpha=0.3)
     return fig, ax

@@ -168,7 +168,8 @@ class OperatingMap:
         system, param: the base set and the varied parameter; p_range, w_range: the box;
         base_value: p of the base set; seeds: the p values of the one-parameter curves
         the loci started from (the base value first); responses: those curves; loci: the
-        Loci; evaluations: compiled corrections used; seconds: wall time of the map.
+        Loci; evaluations: compiled corrections used; seconds: wall time of the map;
+        regions: what a slow sweep meets, on a grid (Regions), or None.
     """
 
     system: object
@@ -181,6 +182,7 @@ class OperatingMap:
     seeds: tuple
     evaluations: int
     seconds: float
+    regions: object = None
 
     @property
     def gear(self) -> GearParameters | None:
