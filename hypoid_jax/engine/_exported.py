@@ -62,9 +62,18 @@ class exported:
         functools.update_wrapper(self, fn)
 
     def __call__(self, *args):
+        return self.specialised(*args)(*args)
+
+    def specialised(self, *args):
+        """The function for arguments of the structure, static values and shapes of `args`.
+
+        Its cache key is computed once here: a host loop that calls a small compiled
+        function a thousand times (a locus corrector) would otherwise spend its time on
+        the key's hashing. When export-cached, its `flat` attribute is the compiled call on
+        the arguments' array leaves, in order (without the cache: no such attribute)."""
         directory = _cache_dir()
         if directory is None:
-            return self.jitted(*args)
+            return self.jitted
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dynamic)
         static_leaves, static_def = jax.tree.flatten(static)
@@ -81,22 +90,30 @@ class exported:
             call = self._load_or_export(directory, key, leaves, treedef, static)
             self._calls[key] = call
         if call is False:
-            return self.jitted(*args)
-        # Commit every input to the default device, as the outputs of `call` are: a fresh
-        # (uncommitted) state and a returned (committed) one would otherwise lower to two
-        # modules and compile twice.
-        out = call(*jax.device_put(leaves, jax.devices()[0]))
-        if self.returns_dict:
-            return out
-        state_dynamic, state_static = eqx.partition(args[0], eqx.is_array)
-        return eqx.combine(jax.tree.unflatten(jax.tree.structure(state_dynamic), out), state_static)
+            return self.jitted
+        device = jax.devices()[0]
+
+        def run(*args_):
+            # Commit every input to the default device, as the outputs of `call` are: a
+            # fresh (uncommitted) state and a returned (committed) one would otherwise
+            # compile twice.
+            leaves_ = jax.tree.leaves(eqx.filter(args_, eqx.is_array))
+            out = call(*jax.device_put(leaves_, device))
+            if self.returns_dict:
+                return out
+            state_dynamic, state_static = eqx.partition(args_[0], eqx.is_array)
+            structure = jax.tree.structure(state_dynamic)
+            return eqx.combine(jax.tree.unflatten(structure, out), state_static)
+
+        run.flat = call  # on the array leaves of the arguments (all host or all committed)
+        return run
 
     def _load_or_export(self, directory, key, leaves, treedef, static):
         path = directory / f"{self.fn.__name__}-{key}.jaxexport"
         try:
             if path.exists():
                 try:
-                    return export.deserialize(bytearray(path.read_bytes())).call
+                    return jax.jit(export.deserialize(bytearray(path.read_bytes())).call)
                 except Exception:  # noqa: BLE001 - a damaged entry (truncated): export anew
                     path.unlink(missing_ok=True)
             fn, returns_dict = self.fn, self.returns_dict
@@ -112,6 +129,6 @@ class exported:
             tmp = path.with_suffix(f".{os.getpid()}.tmp")  # processes may export at once
             tmp.write_bytes(module.serialize())
             tmp.replace(path)
-            return module.call
+            return jax.jit(module.call)
         except Exception:  # noqa: BLE001 - any export problem means: use plain jit
             return False

@@ -2,16 +2,22 @@
 
 One row r closes the three equations F = 0 in four unknowns: the pseudo-arclength condition
 (r the tangent), or a fixed parameter (r a unit vector, to land on a range end or to start at
-the base value of p). Returns the point with its evaluation at the accepted z, and a result
-code instead of raising, as every compiled loop of the package does.
+the base value of p). Returns the point with its evaluation at the accepted z, and a
+convergence flag instead of raising, as every compiled loop of the package does.
+
+Both compiled functions are export-cached (`engine.exported`): with the persistent cache on,
+a later process skips tracing them, as the continuation loop does.
 """
+
+import functools
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
-from ..engine import monodromy
+from ..engine import exported, monodromy
 from ._defining import LocusProblem, Point, borders, evaluate
 
 RESIDUAL_TOL = 1e-7  # max |F| at an accepted point (the integration error is ≈ 1e-10)
@@ -21,26 +27,34 @@ _DIVERGED = 0.5  # a Newton update longer than this (scaled units) is divergence
 
 
 class Correction(eqx.Module):
+    """The corrected z, its evaluation, and the border vectors for the next point (the
+    singular vectors of Φ ∓ I there). As an input: the guess z and the borders to use."""
+
     z: jax.Array
     point: Point
     converged: jax.Array
     iterations: jax.Array
+    border_b: jax.Array
+    border_c: jax.Array
 
 
-def _blank(problem, z, b, c) -> Point:
-    shapes = jax.eval_shape(evaluate, problem, z, b, c)
-    return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+def _blank_point() -> Point:
+    zero = jnp.zeros(())
+    return Point(
+        jnp.zeros(3), jnp.zeros((3, 4)), jnp.zeros(2, complex), zero, zero, zero, jnp.asarray(False)
+    )
 
 
-@eqx.filter_jit
-def correct(problem: LocusProblem, z, row, target, border_b, border_c) -> Correction:
+def _correct(guess: Correction, problem: LocusProblem, row, target) -> Correction:
+    b, c = guess.border_b, guess.border_c
+
     def cond(carry):
         _, _, it, done, failed = carry
         return ~done & ~failed & (it < MAX_ITERATIONS)
 
     def body(carry):
         z_, _, it, _, _ = carry
-        point = evaluate(problem, z_, border_b, border_c)
+        point = evaluate(problem, z_, b, c)
         h = jnp.concatenate([point.residual, (row @ z_ - target)[None]])
         j = jnp.concatenate([point.jacobian, row[None]], axis=0)
         dz = jnp.linalg.solve(j, -h)
@@ -49,15 +63,55 @@ def correct(problem: LocusProblem, z, row, target, border_b, border_c) -> Correc
         failed = ~point.ok | ~jnp.isfinite(size) | (size > _DIVERGED)
         return jnp.where(done | failed, z_, z_ + dz), point, it + 1, done, failed
 
-    blank = _blank(problem, z, border_b, border_c)
-    init = (z, blank, jnp.zeros((), int), jnp.asarray(False), jnp.asarray(False))
+    init = (guess.z, guess.point, jnp.zeros((), int), jnp.asarray(False), jnp.asarray(False))
     z, point, it, done, _ = lax.while_loop(cond, body, init)
-    return Correction(z, point, done, it)
+    phi = point.jacobian[:2, :2] + jnp.eye(2)
+    b_next, c_next = borders(phi + problem.offset * jnp.eye(2))
+    return Correction(z, point, done, it, b_next, c_next)
 
 
-@eqx.filter_jit
+_compiled_correct = exported(_correct)
+
+
+def corrector(problem: LocusProblem):
+    """`correct(z, row, target, border_b, border_c) -> Correction` for this problem: Newton
+    from z on the locus' defining system closed by row·z = target, results on the host.
+
+    The problem's array leaves are flattened once: each call passes only the few that
+    change (a locus takes a thousand calls of a few milliseconds each)."""
+    blank = _blank_point()
+    no, zero = np.asarray(False), np.zeros((), int)
+    problem_leaves = jax.tree.leaves(eqx.filter(problem, eqx.is_array))
+    compiled = structure = None
+
+    def correct(z, row, target, border_b, border_c) -> Correction:
+        nonlocal compiled, structure
+        as_float = functools.partial(np.asarray, dtype=float)
+        guess = Correction(as_float(z), blank, no, zero, as_float(border_b), as_float(border_c))
+        row, target = as_float(row), as_float(target)
+        if compiled is None:
+            compiled = _compiled_correct.specialised(guess, problem, row, target)
+            structure = jax.tree.structure(guess)
+        flat = getattr(compiled, "flat", None)
+        if flat is None:  # not export-cached: the jitted function
+            return jax.device_get(compiled(guess, problem, row, target))
+        out = flat(*jax.tree.leaves(guess), *problem_leaves, row, target)
+        return jax.tree.unflatten(structure, jax.device_get(out))
+
+    return correct
+
+
+def _start_borders(problem: LocusProblem, z) -> dict:
+    phi, _ = monodromy(problem.model(z), z[:2], problem.n_periods, problem.cont.integrator)
+    b, c = borders(phi + problem.offset * jnp.eye(2))
+    return {"b": b, "c": c}
+
+
+_compiled_start_borders = exported(_start_borders, returns_dict=True)
+
+
 def start_borders(problem: LocusProblem, z):
     """Border vectors at a start point: the singular vectors of Φ ∓ I there (a grazing
     locus does not use them)."""
-    phi, _ = monodromy(problem.model(z), z[:2], problem.n_periods, problem.cont.integrator)
-    return borders(phi + problem.offset * jnp.eye(2))
+    out = _compiled_start_borders(problem, jnp.asarray(z, float))
+    return out["b"], out["c"]

@@ -23,8 +23,8 @@ import dataclasses
 import numpy as np
 
 from ..continuation import FOLD, PERIOD_DOUBLING
-from ._correct import correct, start_borders
-from ._defining import LocusProblem, borders
+from ._correct import corrector, start_borders
+from ._defining import LocusProblem
 
 W, Q = 2, 3  # indices of ω̄ and q in z
 
@@ -69,11 +69,12 @@ class _Tracer:
         self.problem, self.settings = problem, settings
         self.box = box  # ((w_lo, w_hi), (q_lo, q_hi))
         self.evaluations = 0
+        self._correct = corrector(problem)
 
     def correct(self, z, row, target, b, c):
+        """One compiled correction, its results on the host."""
         self.evaluations += 1
-        out = correct(self.problem, *(np.asarray(v, dtype=float) for v in (z, row, target, b, c)))
-        return out
+        return self._correct(z, row, target, b, c)
 
     def tangent(self, jacobian, previous):
         _, _, vt = np.linalg.svd(np.asarray(jacobian))
@@ -107,23 +108,28 @@ def _tests(problem: LocusProblem, z, t, x_min) -> dict[str, float]:
 def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
     """Illinois on σ ∈ (0, h) for the test `name` between z_a (f_a) and σ = h (f_b)."""
     lo, hi, flo, fhi = 0.0, h, f_a, f_b
-    best, width = None, h
-    for _ in range(30):
+    best, kept = None, 0  # kept: which end was retained last (−1 lo, +1 hi)
+    for _ in range(40):
         sigma = (lo * fhi - hi * flo) / (fhi - flo)
         if not lo < sigma < hi:
             sigma = 0.5 * (lo + hi)
         out = tracer.along(z_a, t_a, sigma, b, c)
         if out is None:
-            return best, width, False
+            return best, hi - lo, False
         t = tracer.tangent(out.point.jacobian, t_a)
         f = _tests(tracer.problem, np.asarray(out.z), t, float(out.point.x_min))[name]
         best = out
+        step = min(sigma - lo, hi - sigma)
         if np.sign(f) == np.sign(flo):
-            width, lo, flo, fhi = abs(sigma - lo), sigma, f, 0.5 * fhi
+            lo, flo = sigma, f
+            fhi = 0.5 * fhi if kept == 1 else fhi  # hi retained twice: Illinois halving
+            kept = 1
         else:
-            width, hi, fhi, flo = abs(hi - sigma), sigma, f, 0.5 * flo
-        if f == 0 or min(width, hi - lo) < tracer.settings.refine_tol:
-            return best, min(width, hi - lo), True
+            hi, fhi = sigma, f
+            flo = 0.5 * flo if kept == -1 else flo
+            kept = -1
+        if f == 0 or step < tracer.settings.refine_tol or hi - lo < tracer.settings.refine_tol:
+            return best, min(step, hi - lo), True
     return best, hi - lo, False
 
 
@@ -183,8 +189,19 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
         if new is None or t_new @ t < s.min_turn:
             h *= 0.5
             if h < s.ds_min:
-                _ended(tracer.problem, run, z)
-                return run
+                crossed = _across_grazing(tracer, run, z, t, b, c)
+                if crossed is None:
+                    _ended(tracer.problem, run, z)
+                    return run
+                new, t_new, h = crossed
+                z_new = np.asarray(new.z)
+                if not _inside(tracer.box, z_new)[0]:
+                    _ended(tracer.problem, run, z)
+                    return run
+                _record(run, new, t_new)
+                b, c = new.border_b, new.border_c
+                z, t = z_new, t_new
+                tests = _tests(tracer.problem, z, t, float(new.point.x_min))
             continue
         z_new = np.asarray(new.z)
         inside, index, bound = _inside(tracer.box, z_new)
@@ -201,13 +218,46 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
             if np.linalg.norm(z_new - stop_near) < 1.5 * h and t_new @ t0 > 0:
                 run.end = "closed (an isola in the (ω̄, p) plane)"
                 return run
-        b, c = _new_borders(tracer.problem, new)
+        b, c = new.border_b, new.border_c
         z, t, tests = z_new, t_new, tests_new
         iterations = int(new.iterations)
         h = min(h * 1.5, s.ds_max) if iterations <= 3 else (h * 0.6 if iterations >= 6 else h)
 
 
 GRAZING_END = 1e-6  # |x_min ∓ 1| at a locus' last point that makes its end a grazing
+
+
+_ACROSS = (1e-4, 1e-3, 3e-3, 1e-2, 3e-2)  # arclengths tried past a grazing–fold point
+
+
+def _grazed_surface(problem: LocusProblem, x_min: float):
+    """(name, level) of the surface a fold or flip orbit grazes (|x_min − level| tiny)."""
+    if problem.kind in (FOLD, PERIOD_DOUBLING):
+        for name, level in (("contact_loss", 1.0), ("back_flank", -1.0)):
+            if abs(x_min - level) < GRAZING_END:
+                return name, level
+    return None
+
+
+def _across_grazing(tracer: _Tracer, run: Run, z, t, b, c):
+    """Past a grazing–fold (–flip) point the condition may hold again smoothly in the new
+    contact regime, along another direction: step over the point along the old tangent
+    and take the first converged point on the other side of the surface. Records the
+    event; returns (correction, tangent, next step), or None."""
+    grazed = _grazed_surface(tracer.problem, run.x_min[-1])
+    if grazed is None:
+        return None
+    name, level = grazed
+    side = np.sign(run.x_min[-1] - level)
+    for sigma in _ACROSS:
+        out = tracer.along(z, t, sigma, b, c)
+        if out is not None and np.sign(float(out.point.x_min) - level) == -side:
+            z_new = np.asarray(out.z)
+            t_new = tracer.tangent(out.point.jacobian, z_new - z)
+            type_ = "grazing_fold" if tracer.problem.kind == FOLD else "grazing_flip"
+            run.events.append(Event(type_, len(run.z), z, name, sigma, False))
+            return out, t_new, tracer.settings.ds
+    return None
 
 
 def _ended(problem: LocusProblem, run: Run, z):
@@ -238,12 +288,6 @@ def _ended(problem: LocusProblem, run: Run, z):
         f"{type_.replace('_', '–')} point ({surface.replace('_', ' ')}): the orbit"
         " grazes there, and beyond it the condition holds only through the grazing"
     )
-
-
-def _new_borders(problem, out):
-    phi = np.asarray(out.point.jacobian[:2, :2]) + np.eye(2)
-    b, c = borders(phi + float(problem.offset) * np.eye(2))
-    return np.asarray(b), np.asarray(c)
 
 
 def trace_locus(problem: LocusProblem, z_start, box, settings: LocusSettings = LocusSettings()):
