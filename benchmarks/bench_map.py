@@ -12,7 +12,7 @@ polyline (what loci.csv holds); map, solved on the locus (`Locus.solve_at`).
 Cold is the first call in this process with the persistent cache off (tracing and XLA
 compiles included); warm the second call. Nothing is asserted; numbers go to stdout.
 
-    python benchmarks/bench_map.py [--loads 50] [--checks 5]
+    python benchmarks/bench_map.py [--loads 50] [--checks 5] [--seeds 8]
 """
 
 from __future__ import annotations
@@ -59,10 +59,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--loads", type=int, default=50)
     ap.add_argument("--checks", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=8, help="operating_map's seeds")
     args = ap.parse_args()
 
-    omap, cold = timed(operating_map, GEAR, "Fm", P_RANGE, W_RANGE, progress=False)
-    omap, warm = timed(operating_map, GEAR, "Fm", P_RANGE, W_RANGE, progress=False)
+    kwargs = {"seeds": args.seeds, "progress": False}
+    omap, cold = timed(operating_map, GEAR, "Fm", P_RANGE, W_RANGE, **kwargs)
+    omap, warm = timed(operating_map, GEAR, "Fm", P_RANGE, W_RANGE, **kwargs)
     print(
         f"map: {len(omap.loci)} loci, {omap.evaluations} corrections, "
         f"{sum(len(l.w) for l in omap.loci)} points"
@@ -104,6 +106,11 @@ def main() -> None:
                     missed[name] += 1
                 else:
                     errors[name].append(abs(w - w_true))
+                    if name == "map (solve_at)" and abs(w - w_true) > 1e-6:
+                        print(
+                            f"  not on the map: {kind} {surface or ''} at F̄m {p_k:.4f},"
+                            f" ω̄ {w_true:.6f} (nearest locus {abs(w - w_true):.2e} away)"
+                        )
     print(
         f"accuracy in ω̄ at {args.checks} loads half-way between brute-force loads"
         " (against a separate curve at each):"

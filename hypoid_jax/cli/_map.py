@@ -52,10 +52,10 @@ def add_map(sub, common) -> None:
     p.add_argument(
         "--seeds",
         type=int_at_least(0),
-        default=4,
+        default=8,
         metavar="K",
         help="one-parameter curves inside the p range, besides the base value's, whose"
-        " special points start loci (default 4)",
+        " special points start loci (default 8)",
     )
     p.add_argument(
         "--shade",

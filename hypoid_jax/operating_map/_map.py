@@ -109,7 +109,7 @@ def operating_map(
     continuation: Continuation | None = None,
     settings: LocusSettings | None = None,
     max_period: int = 1,
-    seeds: int = 4,
+    seeds: int = 8,
     shade: int = 0,
     progress: bool = True,
 ) -> OperatingMap:
