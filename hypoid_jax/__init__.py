@@ -2,11 +2,12 @@
 
 Periodic responses by shooting (Newton on y(T; s) − s, monodromy by forward-mode autodiff
 through an event-segmented diffrax integration), Floquet stability, pseudo-arclength
-continuation, bifurcation diagrams, parameter studies and design sensitivities.
+continuation, bifurcation diagrams, parameter studies, design sensitivities and operating maps
+(two-parameter loci of folds, period doublings and grazings).
 
 The package is built in wings, each importing only those before it:
-model ← engine ← continuation ← response ← {diagram, study, design} ← cli, with
-`reference` (an independent SciPy implementation) beside them. The public names are
+model ← engine ← continuation ← response ← {diagram, study, design} ← operating_map ← cli,
+with `reference` (an independent SciPy implementation) beside them. The public names are
 re-exported here.
 """
 
@@ -97,6 +98,7 @@ from .design import (
     minimize_peak,
     select_peak,
 )
+from .operating_map import Locus, LocusEvent, MapError, OperatingMap, operating_map
 
 __version__ = "0.1.0"
 

@@ -11,7 +11,6 @@ points:
                    one-parameter curve coalesces)
     grazing        x_min ∓ 1 changes sign on a fold or period-doubling locus: its orbit
                    changes contact regime (a grazing–fold or grazing–flip point)
-    base crossing  q changes sign (used to see that a start point lies on a traced locus)
 
 Each event is refined along the arclength by the Illinois method on converged points.
 """
@@ -43,7 +42,7 @@ class LocusSettings:
 
 @dataclasses.dataclass
 class Event:
-    type: str  # "p_extremum", "cusp", "grazing_fold", "grazing_flip", "base"
+    type: str  # "p_extremum", "cusp", "grazing_fold", "grazing_flip"
     index: int  # lies between points index − 1 and index
     z: np.ndarray
     surface: str | None = None
@@ -98,7 +97,7 @@ class _Tracer:
 
 
 def _tests(problem: LocusProblem, z, t, x_min) -> dict[str, float]:
-    tests = {"t_q": t[Q], "t_w": t[W], "base": z[Q]}
+    tests = {"t_q": t[Q], "t_w": t[W]}
     if problem.kind in (FOLD, PERIOD_DOUBLING):  # their orbits change contact regime
         tests["contact_loss"] = x_min - 1.0
         tests["back_flank"] = x_min + 1.0
@@ -145,8 +144,6 @@ def _events(tracer, index, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
         todo = []
     kind_name = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
     todo += [(kind_name, s, s) for s in ("contact_loss", "back_flank") if s in changed]
-    if "base" in changed:
-        todo.append(("base", "base", None))
     for type_, test, surface in todo:
         out, width, ok = _refine(tracer, test, z_a, t_a, h, tests_a[test], tests_b[test], b, c)
         if out is not None:

@@ -6,6 +6,7 @@ import json
 from contextlib import redirect_stderr, redirect_stdout
 
 import pandas as pd
+import pytest
 
 from hypoid_jax import cli
 
@@ -17,6 +18,8 @@ def _run(*argv):
     return code, out.getvalue(), err.getvalue()
 
 
+@pytest.mark.slow  # 30 s, mostly compiling the correctors; the files are also tested in
+# tests/operating_map (OperatingMap.save), which the command calls
 def test_map_writes_loci_codim2_and_picture(tmp_path):
     out = tmp_path / "m"
     code, stdout, _ = _run(

@@ -35,14 +35,15 @@ def _smooth_special_points(response):
 
 @pytest.fixture(scope="module")
 def reference_map():
-    return operating_map(GEAR, "Fm", (0.05, 0.8), progress=False)
+    return operating_map(GEAR, "Fm", (0.05, 0.8), seeds=4, progress=False)
 
 
 @pytest.mark.parametrize("p_k", [0.15, 0.5, 0.7])
 def test_loci_cross_where_one_parameter_curves_have_their_special_points(reference_map, p_k):
     """Both ways: every smooth special point of a separate curve at p_k lies on a locus,
     and every locus crossing of p_k is one of them, to 1e-7 in ω̄ (0.5 and 0.7 hold
-    grazings whose loci do not reach the base value 0.3: the seed curves find them)."""
+    grazings whose loci do not reach the base value 0.3: the seed curves find them; 4 seeds,
+    at 0.144, 0.331, 0.519 and 0.706, are enough at these three loads)."""
     param = parse_parameter("Fm", GEAR)
     curve = hj.frequency_response(apply(GEAR, {param: p_k}), 0.2, 2.0, progress=False)
     points = _smooth_special_points(curve)
