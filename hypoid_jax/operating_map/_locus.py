@@ -238,22 +238,34 @@ def _grazed_surface(problem: LocusProblem, x_min: float):
 
 def _across_grazing(tracer: _Tracer, run: Run, z, t, b, c):
     """Past a grazing–fold (–flip) point the condition may hold again smoothly in the new
-    contact regime, along another direction: step over the point along the old tangent
-    and take the first converged point on the other side of the surface. Records the
-    event; returns (correction, tangent, next step), or None."""
+    contact regime, along another direction. Look for it: first along the old tangent,
+    then with ω̄ or p held a little to either side of the point; take the first converged
+    point on the other side of the surface. Records the event; returns (correction,
+    tangent, next step), or None."""
     grazed = _grazed_surface(tracer.problem, run.x_min[-1])
     if grazed is None:
         return None
     name, level = grazed
     side = np.sign(run.x_min[-1] - level)
-    for sigma in _ACROSS:
-        out = tracer.along(z, t, sigma, b, c)
-        if out is not None and np.sign(float(out.point.x_min) - level) == -side:
-            z_new = np.asarray(out.z)
-            t_new = tracer.tangent(out.point.jacobian, z_new - z)
-            type_ = "grazing_fold" if tracer.problem.kind == FOLD else "grazing_flip"
-            run.events.append(Event(type_, len(run.z), z, name, sigma, False))
-            return out, t_new, tracer.settings.ds
+    tries = [lambda s=s: tracer.along(z, t, s, b, c) for s in _ACROSS]
+    tries += [
+        lambda i=i, d=d: tracer.pinned(z, i, z[i] + d, b, c)
+        for d in (1e-3, -1e-3, 1e-2, -1e-2)
+        for i in (Q, W)
+    ]
+    for attempt in tries:
+        out = attempt()
+        if out is None or np.sign(float(out.point.x_min) - level) != -side:
+            continue
+        z_new = np.asarray(out.z)
+        if np.linalg.norm(z_new - z) > 0.1:  # another locus' point, not this one's
+            continue
+        t_new = tracer.tangent(out.point.jacobian, z_new - z)
+        type_ = "grazing_fold" if tracer.problem.kind == FOLD else "grazing_flip"
+        run.events.append(
+            Event(type_, len(run.z), z, name, float(np.linalg.norm(z_new - z)), False)
+        )
+        return out, t_new, tracer.settings.ds
     return None
 
 

@@ -45,6 +45,7 @@ class MapError(ValueError):
 
 
 _SAME_START = 1e-6  # |Δω̄| within which a locus' crossing of a seed's p is that start
+_ON_POLYLINE = 5e-3  # distance in (X, X', ω̄, q) from a traced locus' polyline: on it
 _NO_SUBHARMONIC = 1e-6  # |lowest subharmonic| of X below which period 2n is period n
 
 
@@ -201,6 +202,12 @@ def operating_map(
                     name, surface = TYPES[kind], GRAZING_SURFACE.get(kind)
                     key = (name, surface, n_periods)
                     if any(k[:3] == key and abs(k[3] - u[2]) < _SAME_START for k in known):
+                        continue
+                    if any(  # on a traced locus' polyline (a crossing solve_at missed)
+                        (l.type, l.surface, l.period) == key
+                        and l.distance(u[:2], u[2], p_seed) < _ON_POLYLINE
+                        for l in loci
+                    ):
                         continue
                     problem = LocusProblem.create(system, p, kind, n_periods, base, scale, cont)
                     z0 = np.array([*u, (p_seed - base) / scale])

@@ -68,6 +68,10 @@ class Locus:
             back = getattr(backward, name)[1:][::-1]
             return np.asarray(back + getattr(forward, name), dtype=dtype)
 
+        closed = forward.end.startswith("closed")
+        if closed:  # the polyline closes: its first point once more at its end
+            for name in ("z", "tangent", "multipliers", "amplitude", "x_min"):
+                getattr(forward, name).append(getattr(forward, name)[0])
         z = arr("z")
         tangent = np.concatenate(
             [-np.asarray(backward.tangent[1:][::-1]).reshape(-1, 4), np.asarray(forward.tangent)]
@@ -119,6 +123,15 @@ class Locus:
             f = d[i] / (d[i] - d[i + 1])
             out.append(float(self.w[i] + f * (self.w[i + 1] - self.w[i])))
         return sorted(set(out))
+
+    def distance(self, state, w: float, p_value: float) -> float:
+        """Distance in (X, X', ω̄, q) from a point to this locus' polyline (q scaled as
+        the continuation scales it)."""
+        z = np.column_stack([self.state, self.w, self.p / self.p_scale])
+        x = np.array([*state, w, p_value / self.p_scale])
+        a, d = z[:-1], np.diff(z, axis=0)
+        f = np.clip(np.einsum("ij,ij->i", x - a, d) / np.maximum((d * d).sum(1), 1e-300), 0, 1)
+        return float(np.min(np.linalg.norm(a + f[:, None] * d - x, axis=1), initial=np.inf))
 
     def solve_at(self, p_value: float) -> list[float]:
         """ω̄ of every crossing of p = p_value, each corrected onto the locus (Newton on
