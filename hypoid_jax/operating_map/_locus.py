@@ -218,7 +218,7 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
         b, c = new.border_b, new.border_c
         z, t, tests = z_new, t_new, tests_new
         iterations = int(new.iterations)
-        h = min(h * 1.5, s.ds_max) if iterations <= 3 else (h * 0.6 if iterations >= 6 else h)
+        h = min(h * 1.5, s.ds_max) if iterations <= 4 else (h * 0.6 if iterations >= 7 else h)
 
 
 GRAZING_END = 1e-6  # |x_min ∓ 1| at a locus' last point that makes its end a grazing
