@@ -219,12 +219,15 @@ def operating_map(
                         len(loci), name, surface, n_periods, problem, forward, backward
                     )
                     loci.append(locus)
+                    bar.set_postfix_str(f"{len(loci)} loci", refresh=False)
                     known += [(*key, w) for w in locus.solve_at(p_seed)]
     finally:
         bar.close()
     regions = None
     if shade:
-        regions = sweep_regions(system, p, (p_lo, p_hi), (w_lo, w_hi), shade, continuation)
+        regions = sweep_regions(
+            system, p, (p_lo, p_hi), (w_lo, w_hi), shade, continuation, progress
+        )
     return OperatingMap(
         system=system,
         param=p,
