@@ -6,6 +6,8 @@ points:
 
     p extremum     t_q changes sign (a fold locus turning in p: a hysteresis loop or an
                    isola is born or dies there)
+    generalized    the flip coefficient c changes sign on a period-doubling locus (its
+    flip           criticality changes: _criticality)
     cusp           t_q and t_ω̄ change sign together (the curve in (s, ω̄, q) is smooth but
                    its (ω̄, p) shadow has a cusp: two fold loci meet, the pair of folds of the
                    one-parameter curve coalesces)
@@ -23,6 +25,7 @@ import numpy as np
 
 from ..continuation import FOLD, PERIOD_DOUBLING
 from ._correct import corrector, start_borders
+from ._criticality import flip_coefficient
 from ._defining import LocusProblem
 
 W, Q = 2, 3  # indices of ω̄ and q in z
@@ -59,6 +62,7 @@ class Run:
     multipliers: list = dataclasses.field(default_factory=list)
     amplitude: list = dataclasses.field(default_factory=list)
     x_min: list = dataclasses.field(default_factory=list)
+    flip_c: list = dataclasses.field(default_factory=list)
     events: list = dataclasses.field(default_factory=list)
     end: str = ""
 
@@ -69,6 +73,7 @@ class _Tracer:
         self.box = box  # ((w_lo, w_hi), (q_lo, q_hi))
         self.evaluations = 0
         self._correct = corrector(problem)
+        self.flip = flip_coefficient(problem) if problem.kind == PERIOD_DOUBLING else None
 
     def correct(self, z, row, target, b, c):
         """One compiled correction, its results on the host."""
@@ -96,11 +101,13 @@ class _Tracer:
         return out if bool(out.converged) else None
 
 
-def _tests(problem: LocusProblem, z, t, x_min) -> dict[str, float]:
+def _tests(tracer: _Tracer, z, t, x_min) -> dict[str, float]:
     tests = {"t_q": t[Q], "t_w": t[W]}
-    if problem.kind in (FOLD, PERIOD_DOUBLING):  # their orbits change contact regime
+    if tracer.problem.kind in (FOLD, PERIOD_DOUBLING):  # their orbits change contact regime
         tests["contact_loss"] = x_min - 1.0
         tests["back_flank"] = x_min + 1.0
+    if tracer.flip is not None:
+        tests["flip_c"] = tracer.flip(z)
     return tests
 
 
@@ -116,7 +123,7 @@ def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
         if out is None:
             return best, hi - lo, False
         t = tracer.tangent(out.point.jacobian, t_a)
-        f = _tests(tracer.problem, np.asarray(out.z), t, float(out.point.x_min))[name]
+        f = _tests(tracer, np.asarray(out.z), t, float(out.point.x_min))[name]
         best = out
         step = min(sigma - lo, hi - sigma)
         if np.sign(f) == np.sign(flo):
@@ -144,6 +151,8 @@ def _events(tracer, index, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
         todo = []
     kind_name = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
     todo += [(kind_name, s, s) for s in ("contact_loss", "back_flank") if s in changed]
+    if "flip_c" in changed:  # the doubling's criticality changes
+        todo.append(("generalized_period_doubling", "flip_c", None))
     for type_, test, surface in todo:
         out, width, ok = _refine(tracer, test, z_a, t_a, h, tests_a[test], tests_b[test], b, c)
         if out is not None:
@@ -161,7 +170,8 @@ def _inside(box, z) -> tuple[bool, int | None, float | None]:
     return True, None, None
 
 
-def _record(run: Run, out, t):
+def _record(run: Run, out, t, tests=None):
+    run.flip_c.append(np.nan if tests is None else tests.get("flip_c", np.nan))
     run.z.append(np.asarray(out.z))
     run.tangent.append(t)
     run.multipliers.append(np.asarray(out.point.multipliers))
@@ -174,8 +184,8 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
     s = tracer.settings
     run = Run()
     z, t, out = np.asarray(start.z), t0, start
-    _record(run, out, t)
-    tests = _tests(tracer.problem, z, t, float(out.point.x_min))
+    tests = _tests(tracer, z, t, float(out.point.x_min))
+    _record(run, out, t, tests)
     h = s.ds
     while True:
         if len(run.z) >= s.max_points:
@@ -195,22 +205,23 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
                 if not _inside(tracer.box, z_new)[0]:
                     _ended(tracer.problem, run, z)
                     return run
-                _record(run, new, t_new)
                 b, c = new.border_b, new.border_c
                 z, t = z_new, t_new
-                tests = _tests(tracer.problem, z, t, float(new.point.x_min))
+                tests = _tests(tracer, z, t, float(new.point.x_min))
+                _record(run, new, t, tests)
             continue
         z_new = np.asarray(new.z)
         inside, index, bound = _inside(tracer.box, z_new)
         if not inside:
             edge = tracer.pinned(z_new, index, bound, b, c)
             if edge is not None:
-                _record(run, edge, tracer.tangent(edge.point.jacobian, t))
+                t_edge = tracer.tangent(edge.point.jacobian, t)
+                _record(run, edge, t_edge, _tests(tracer, edge.z, t_edge, float(edge.point.x_min)))
             run.end = "left the p range" if index == Q else "left the ω̄ window"
             return run
-        tests_new = _tests(tracer.problem, z_new, t_new, float(new.point.x_min))
+        tests_new = _tests(tracer, z_new, t_new, float(new.point.x_min))
         run.events += _events(tracer, len(run.z), z, t, h, tests, tests_new, b, c)
-        _record(run, new, t_new)
+        _record(run, new, t_new, tests_new)
         if stop_near is not None and len(run.z) > 3:
             if np.linalg.norm(z_new - stop_near) < 1.5 * h and t_new @ t0 > 0:
                 run.end = "closed (an isola in the (ω̄, p) plane)"

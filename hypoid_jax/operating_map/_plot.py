@@ -12,6 +12,7 @@ _STYLE = {  # (type, surface): (colour, line style, label)
 }
 _MARKERS = {
     "cusp": ("k", "*", "cusp"),
+    "generalized_period_doubling": ("tab:blue", "s", "generalized period doubling"),
     "p_extremum": ("k", "o", "locus extremum in p"),
     "grazing_fold": ("tab:orange", "D", "grazing–fold"),
     "grazing_flip": ("tab:cyan", "D", "grazing–flip"),

@@ -12,7 +12,7 @@ import numpy as np
 from ..model import GearParameters
 from ..study import StudyParameter
 
-CODIM2 = ("cusp", "p_extremum", "grazing_fold", "grazing_flip")
+CODIM2 = ("cusp", "generalized_period_doubling", "p_extremum", "grazing_fold", "grazing_flip")
 _NEAR = 1e-3  # a grazing locus passing this close (ω̄ and scaled p) meets the event
 
 
@@ -40,6 +40,8 @@ class Locus:
         grazing's contact surface (contact_loss, back_flank) or None; period: in forcing
         periods. w, p, state ([X, X'] at mesh phase 0), multipliers, amplitude: per point.
         tangent: unit tangent in (X, X', ω̄, q), q = (p − p_base)/(p_max − p_min).
+        flip_coefficient: on a period-doubling locus, c of the flip normal form
+            η ↦ −η + cη³ (c > 0 supercritical, c < 0 subcritical); NaN elsewhere.
         ends: why the locus stopped at its first and at its last point.
         events: its LocusEvents.
     """
@@ -55,6 +57,7 @@ class Locus:
     multipliers: np.ndarray
     amplitude: np.ndarray
     x_min: np.ndarray
+    flip_coefficient: np.ndarray
     ends: tuple[str, str]
     events: tuple[LocusEvent, ...]
     p_scale: float
@@ -70,7 +73,7 @@ class Locus:
 
         closed = forward.end.startswith("closed")
         if closed:  # the polyline closes: its first point once more at its end
-            for name in ("z", "tangent", "multipliers", "amplitude", "x_min"):
+            for name in ("z", "tangent", "multipliers", "amplitude", "x_min", "flip_c"):
                 getattr(forward, name).append(getattr(forward, name)[0])
         z = arr("z")
         tangent = np.concatenate(
@@ -101,6 +104,7 @@ class Locus:
             multipliers=arr("multipliers", complex),
             amplitude=arr("amplitude"),
             x_min=arr("x_min"),
+            flip_coefficient=arr("flip_c"),
             ends=(backward.end or forward.end, forward.end),
             events=events,
             p_scale=scale,
@@ -273,11 +277,13 @@ class OperatingMap:
                 }
             )
             cols["slope_dw_dp"] = locus.slope
+            cols["flip_coefficient"] = locus.flip_coefficient
             frames.append(pd.DataFrame(cols))
         return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
     def codim2_points(self) -> list[dict]:
-        """Cusps, extrema of loci in p, grazing–fold and grazing–flip points."""
+        """Cusps, generalized period doublings, extrema of loci in p, grazing–fold and
+        grazing–flip points."""
         points = []
         for locus in self.loci:
             for e in locus.events:

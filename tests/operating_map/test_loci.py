@@ -209,3 +209,61 @@ def test_bad_arguments_are_refused_before_computing():
         operating_map(GEAR, "Fm", (0.5, 0.1))
     with pytest.raises(StudyError, match="no valid parameter set"):
         operating_map(GEAR, "zeta", (-0.1, 0.2))
+
+
+def _scipy_flip_coefficient(model, s, eps=1e-3):
+    """c = ⟨p, C(q,q,q)⟩/6 − ⟨p, B(q, (Φ−I)⁻¹B(q,q))⟩/2 from the SciPy code: Φ from its
+    variational equations, B and C by central differences of Φ (error ~ε²)."""
+    from hypoid_jax import reference as ref
+
+    params = ref.params_of(model)
+    phi = ref.monodromy(params, s)
+    values, vectors = np.linalg.eig(phi)
+    q = np.real(vectors[:, np.argmin(abs(values + 1))])
+    values, vectors = np.linalg.eig(phi.T)
+    p = np.real(vectors[:, np.argmin(abs(values + 1))])
+    p = p / (p @ q)
+
+    def dphi(direction):  # ∂Φ/∂s · direction
+        return (
+            ref.monodromy(params, s + eps * direction) - ref.monodromy(params, s - eps * direction)
+        ) / (2 * eps)
+
+    b_qq = dphi(q) @ q
+    r = np.linalg.solve(phi - np.eye(2), b_qq)
+    c_qqq = (
+        (ref.monodromy(params, s + eps * q) - 2 * phi + ref.monodromy(params, s - eps * q))
+        / eps**2
+        @ q
+    )
+    return p @ c_qqq / 6 - p @ (dphi(r) @ q) / 2
+
+
+def test_flip_coefficients_and_generalized_period_doublings(reference_map):
+    """The cubic coefficient of each doubling's normal form equals central differences of
+    the SciPy code's Φ (to 1e-3 relative); where it changes sign along a locus (a
+    generalized period doubling) the SciPy coefficient changes sign too."""
+    param = parse_parameter("Fm", GEAR)
+
+    def scipy_c(locus, i):
+        model = apply(GEAR, {param: float(locus.p[i])}).to_model(float(locus.w[i]))
+        return _scipy_flip_coefficient(model, locus.state[i])
+
+    flips = [locus for locus in reference_map.loci if locus.type == "period_doubling"]
+    at_base = [(l, i) for l in flips for i in np.flatnonzero(l.p == reference_map.base_value)]
+    assert len(at_base) >= 2  # the start of each flip locus (4 doublings on 2 loci)
+    for locus, i in at_base:
+        c = locus.flip_coefficient[i]
+        assert abs(c - scipy_c(locus, i)) <= 1e-3 * abs(c), (locus.w[i], c)
+    gpd = [p for p in reference_map.codim2_points() if p["type"] == "generalized_period_doubling"]
+    assert gpd
+    for point in gpd:
+        (locus,) = [l for l in flips if l.id == point["loci"][0]]
+        c = locus.flip_coefficient
+        k = int(np.argmin(np.hypot(locus.w - point["w"], locus.p - point["p"])))
+        sides = [j for j in (k - 1, k, k + 1) if 0 <= j < len(c)]
+        pairs = zip(sides, sides[1:], strict=False)
+        change = [(a, b) for a, b in pairs if np.sign(c[a]) != np.sign(c[b])]
+        assert change, point
+        a, b = change[0]
+        assert np.sign(scipy_c(locus, a)) == np.sign(c[a]) != np.sign(scipy_c(locus, b))
