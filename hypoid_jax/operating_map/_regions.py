@@ -21,7 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from ..continuation import FrequencyResponseError
+from ..continuation import FrequencyResponseError, progress_bar
 from ..engine import DOUBLE_SIDED, SINGLE_SIDED
 from ..response import frequency_response
 from ..study import apply
@@ -79,20 +79,28 @@ def _row(response, w) -> np.ndarray:
     return code
 
 
-def sweep_regions(system, param, p_range, w_range, rows: int, continuation=None) -> Regions:
+def sweep_regions(
+    system, param, p_range, w_range, rows: int, continuation=None, progress: bool = False
+) -> Regions:
     """The regions on `rows` curves evenly over p_range (ends included), 400 ω̄ each."""
     p = np.linspace(*p_range, rows)
     w = np.linspace(*w_range, 400)
     code = np.full((rows, w.size), -1)
-    for i, value in enumerate(p):
-        try:
-            response = frequency_response(
-                apply(system, {param: float(value)}),
-                *w_range,
-                continuation=continuation,
-                progress=False,
-            )
-        except FrequencyResponseError:  # no orbit at the range start: the row stays unknown
-            continue
-        code[i] = _row(response, w)
+    bar = progress_bar(total=rows, desc="shading", unit="curve", disable=not progress)
+    try:
+        for i, value in enumerate(p):
+            try:
+                response = frequency_response(
+                    apply(system, {param: float(value)}),
+                    *w_range,
+                    continuation=continuation,
+                    progress=False,
+                )
+            except FrequencyResponseError:  # no orbit at the range start: row unknown
+                continue
+            finally:
+                bar.update(1)
+            code[i] = _row(response, w)
+    finally:
+        bar.close()
     return Regions(p, w, code)

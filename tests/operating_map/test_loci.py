@@ -267,3 +267,27 @@ def test_flip_coefficients_and_generalized_period_doublings(reference_map):
         assert change, point
         a, b = change[0]
         assert np.sign(scipy_c(locus, a)) == np.sign(c[a]) != np.sign(scipy_c(locus, b))
+
+
+def test_shading_follows_the_sweep_rule_of_each_row():
+    """Each shaded row is its curve's sweep rule: the hysteresis bands of the curve at that
+    load are coded 'coexisting', its off-branch stretches 'period 2 or higher'."""
+    from hypoid_jax.operating_map._regions import HYSTERESIS, PERIOD_2_PLUS
+
+    omap = operating_map(
+        GEAR, "Fm", (0.25, 0.35), types=("fold",), seeds=0, shade=3, progress=False
+    )
+    regions = omap.regions
+    assert regions.code.shape == (3, 400) and np.all(regions.code >= 0)
+    param = parse_parameter("Fm", GEAR)
+    for row, p_value in enumerate(regions.p):
+        h = hj.frequency_response(
+            apply(GEAR, {param: float(p_value)}), 0.2, 2.0, progress=False
+        ).hysteresis()
+        for lo, hi in h.bands:
+            inside = (regions.w > lo) & (regions.w < hi)
+            assert np.all(np.isin(regions.code[row, inside], (HYSTERESIS, PERIOD_2_PLUS)))
+        for lo, hi in [*h.off_branch_up, *h.off_branch_down]:
+            inside = (regions.w > lo) & (regions.w < hi)
+            assert np.all(regions.code[row, inside] == PERIOD_2_PLUS)
+        assert np.any(regions.code[row] == HYSTERESIS)
