@@ -213,7 +213,14 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
         z_new = np.asarray(new.z)
         inside, index, bound = _inside(tracer.box, z_new)
         if not inside:
+            # The end point on the edge, from the point past it or the last one inside; if
+            # neither converges, a shorter step lands closer to the edge.
             edge = tracer.pinned(z_new, index, bound, b, c)
+            if edge is None:
+                edge = tracer.pinned(z, index, bound, b, c)
+            if edge is None and h > 2 * s.ds_min:
+                h *= 0.5
+                continue
             if edge is not None:
                 t_edge = tracer.tangent(edge.point.jacobian, t)
                 _record(run, edge, t_edge, _tests(tracer, edge.z, t_edge, float(edge.point.x_min)))
