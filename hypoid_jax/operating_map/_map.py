@@ -26,7 +26,7 @@ from ..continuation import (
 )
 from ..model import GearParameters, Model
 from ..response import frequency_response
-from ..study import StudyError, apply, parse_parameter, value_of
+from ..study import Study, StudyError, apply, parse_parameter, value_of
 from ._defining import LocusProblem
 from ._locus import LocusSettings, trace_locus
 from ._regions import sweep_regions
@@ -101,10 +101,10 @@ def _branches(response, cont, max_period: int):
 
 
 def operating_map(
-    system: GearParameters | Model,
+    system: GearParameters | Model | Study,
     param: str,
     p_range,
-    w_range=(0.2, 2.0),
+    w_range=None,
     *,
     types=("fold", "period_doubling", "grazing"),
     continuation: Continuation | None = None,
@@ -117,12 +117,13 @@ def operating_map(
     """The loci of folds, period doublings and grazings in (ω̄, p).
 
     Args:
-        system: the base set (GearParameters, or a Model for non-dimensional parameters).
+        system: the base set (GearParameters, or a Model for non-dimensional parameters),
+            or a Study, whose base set, ω̄ range and continuation settings are used.
         param: the varied parameter, named as a study names it (``"Fm"``, ``"zeta"``,
             ``"stiffness_amp_1"`` for a Model; ``"mean_force"``, ``"pinion_torque"``,
             ``"half_backlash_um"``, ``"Fm_bar"``, ... for GearParameters), in its units.
         p_range: (p_min, p_max); must contain the base set's value, where the loci start.
-        w_range: the ω̄ window.
+        w_range: the ω̄ window (default: the study's, else (0.2, 2.0)).
         types: which loci to trace.
         continuation: integration settings of the one-parameter curve and of the loci.
         settings: step control of the loci.
@@ -144,6 +145,11 @@ def operating_map(
         StudyError: an unknown parameter, or a range end that is not a valid set.
         MapError: a bad range, a base value outside it, bad types or max_period.
     """
+    if isinstance(system, Study):
+        study, system = system, system.base
+        w_range = (study.w_min, study.w_max) if w_range is None else w_range
+        continuation = study.continuation if continuation is None else continuation
+    w_range = (0.2, 2.0) if w_range is None else w_range
     p = parse_parameter(param, system)
     p_lo, p_hi = _check_range(system, p, p_range)
     base = value_of(system, p)

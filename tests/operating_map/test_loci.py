@@ -209,6 +209,9 @@ def test_bad_arguments_are_refused_before_computing():
         operating_map(GEAR, "Fm", (0.5, 0.1))
     with pytest.raises(StudyError, match="no valid parameter set"):
         operating_map(GEAR, "zeta", (-0.1, 0.2))
+    study = hj.Study(base=GEAR, parameters={"Fm": [0.2, 0.4]})  # its base set is the map's
+    with pytest.raises(MapError, match="base value Fm = 0.3 lies outside"):
+        operating_map(study, "Fm", (0.4, 0.5))
 
 
 def _scipy_flip_coefficient(model, s, eps=1e-3):
