@@ -1,9 +1,9 @@
 """`operating_map`: every fold, period-doubling and grazing locus of a system in (ω̄, p).
 
-The one-parameter curve at the base value of p gives the starts (its refined, certified
-special points); each is continued both ways in (ω̄, p) by its defining system until it
-leaves the box or ends, and a start that an earlier locus already passed through is not
-traced again.
+The one-parameter curves at the base value of p, at the seed values and at the shading rows
+give the starts (their refined, certified special points); each is continued both ways in
+(ω̄, p) by its defining system until it leaves the box or ends, and a start that an earlier
+locus already passes through is not traced again.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from ..continuation import (
     GRAZING_SURFACE,
     PERIOD_DOUBLING,
     Continuation,
+    FrequencyResponseError,
     NamedBranch,
     certify,
     progress_bar,
@@ -46,6 +47,7 @@ class MapError(ValueError):
 
 _SAME_START = 1e-6  # |Δω̄| within which a locus' crossing of a seed's p is that start
 _ON_POLYLINE = 5e-3  # distance in (X, X', ω̄, q) from a traced locus' polyline: on it
+_NEAR_POLYLINE = 0.2  # closer than this: solve the locus' crossings exactly to decide
 _NO_SUBHARMONIC = 1e-6  # |lowest subharmonic| of X below which period 2n is period n
 
 
@@ -70,6 +72,23 @@ def _seeds(base, lo, hi, n) -> list[float]:
     """The base value first (the user's curve), then n values at the centres of n equal
     parts of the range (none on its ends, where a set may sit on a boundary)."""
     return [base, *(lo + (k + 0.5) * (hi - lo) / n for k in range(n))]
+
+
+def _traced(loci, key, u, p_seed: float, crossings: dict) -> bool:
+    """Whether the start u (at p_seed) lies on a locus already traced: on its polyline, or
+    (for a locus passing near) at one of its crossings of p_seed solved on the locus."""
+    for locus in loci:
+        if (locus.type, locus.surface, locus.period) != key:
+            continue
+        d = locus.distance(u[:2], u[2], p_seed)
+        if d < _ON_POLYLINE:
+            return True
+        if d < _NEAR_POLYLINE:
+            if locus.id not in crossings:
+                crossings[locus.id] = locus.solve_at(p_seed)
+            if any(abs(w - u[2]) < _SAME_START for w in crossings[locus.id]):
+                return True
+    return False
 
 
 def _starts(branch, certificates, kinds):
@@ -134,8 +153,8 @@ def operating_map(
             traced so far passes through starts a new locus. A locus that crosses none of
             these values (an island in the (ω̄, p) plane between them) is not found.
         shade: compute the regions of what a slow sweep meets (`.regions`, shaded by
-            `.plot()`) on this many one-parameter curves evenly over p_range (0: none;
-            each curve costs about as much as a seed curve).
+            `.plot()`) on this many one-parameter curves evenly over p_range (0: none);
+            these curves seed loci too, like the seeds.
         progress: show a bar over the seed curves.
 
     Returns:
@@ -178,42 +197,40 @@ def operating_map(
     scale = p_hi - p_lo
     box = ((w_lo, w_hi), ((p_lo - base) / scale, (p_hi - base) / scale))
     loci: list[Locus] = []
-    responses = []
     evaluations = 0
+    values = _seeds(base, p_lo, p_hi, seeds)
+    rows = list(np.linspace(p_lo, p_hi, shade)) if shade else []
+    responses, row_responses = {}, {}
     bar = progress_bar(
-        total=len(_seeds(base, p_lo, p_hi, seeds)),
-        desc="seed curves",
-        unit="curve",
-        disable=not progress,
+        total=len(values) + len(rows), desc="seed curves", unit="curve", disable=not progress
     )
     try:
-        for p_seed in _seeds(base, p_lo, p_hi, seeds):
-            seed_system = apply(system, {p: p_seed})
-            response = frequency_response(
-                seed_system, w_lo, w_hi, continuation=continuation, progress=False
-            )
-            responses.append(response)
+        for k, p_seed in enumerate(values + rows):
+            try:
+                response = frequency_response(
+                    apply(system, {p: float(p_seed)}),
+                    w_lo,
+                    w_hi,
+                    continuation=continuation,
+                    progress=False,
+                )
+            except FrequencyResponseError:
+                if k == 0:  # no orbit at the range start of the base set's curve
+                    raise
+                continue  # a seed or a shading row without a curve: the others go on
+            finally:
+                bar.update(1)
+            (responses if k < len(values) else row_responses)[float(p_seed)] = response
             cont = response.continuation
-            bar.update(1)
-            known = None
+            if k > len(values) and k == len(values) + len(rows) - 1 or k == len(values):
+                continue  # the shading rows on the range ends seed nothing (as the seeds)
+            crossings = {}  # (locus id) → ω̄ of its crossings of p_seed, solved when needed
             for branch, certificates in _branches(response, cont, max_period):
                 n_periods = branch.n_periods
                 for kind, u in _starts(branch, certificates, kinds):
-                    if known is None:  # where the loci traced so far cross this seed's p
-                        known = [
-                            (l.type, l.surface, l.period, w)
-                            for l in loci
-                            for w in l.solve_at(p_seed)
-                        ]
                     name, surface = TYPES[kind], GRAZING_SURFACE.get(kind)
                     key = (name, surface, n_periods)
-                    if any(k[:3] == key and abs(k[3] - u[2]) < _SAME_START for k in known):
-                        continue
-                    if any(  # on a traced locus' polyline (a crossing solve_at missed)
-                        (l.type, l.surface, l.period) == key
-                        and l.distance(u[:2], u[2], p_seed) < _ON_POLYLINE
-                        for l in loci
-                    ):
+                    if _traced(loci, key, u, float(p_seed), crossings):
                         continue
                     problem = LocusProblem.create(system, p, kind, n_periods, base, scale, cont)
                     z0 = np.array([*u, (p_seed - base) / scale])
@@ -226,14 +243,11 @@ def operating_map(
                     )
                     loci.append(locus)
                     bar.set_postfix_str(f"{len(loci)} loci", refresh=False)
-                    known += [(*key, w) for w in locus.solve_at(p_seed)]
     finally:
         bar.close()
     regions = None
     if shade:
-        regions = sweep_regions(
-            system, p, (p_lo, p_hi), (w_lo, w_hi), shade, continuation, progress
-        )
+        regions = sweep_regions(rows, row_responses, (w_lo, w_hi))
     return OperatingMap(
         system=system,
         param=p,
@@ -241,8 +255,8 @@ def operating_map(
         w_range=(w_lo, w_hi),
         base_value=base,
         loci=loci,
-        responses=tuple(responses),
-        seeds=tuple(_seeds(base, p_lo, p_hi, seeds)),
+        responses=tuple(responses.values()),
+        seeds=tuple(responses),
         evaluations=evaluations,
         regions=regions,
         seconds=time.perf_counter() - started,

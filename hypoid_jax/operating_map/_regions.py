@@ -21,10 +21,7 @@ import dataclasses
 
 import numpy as np
 
-from ..continuation import FrequencyResponseError, progress_bar
 from ..engine import DOUBLE_SIDED, SINGLE_SIDED
-from ..response import frequency_response
-from ..study import apply
 
 SINGLE, CONTACT_LOSS, BACK_FLANK, HYSTERESIS, PERIOD_2_PLUS = range(5)
 REGION_NAMES = (
@@ -79,28 +76,13 @@ def _row(response, w) -> np.ndarray:
     return code
 
 
-def sweep_regions(
-    system, param, p_range, w_range, rows: int, continuation=None, progress: bool = False
-) -> Regions:
-    """The regions on `rows` curves evenly over p_range (ends included), 400 ω̄ each."""
-    p = np.linspace(*p_range, rows)
+def sweep_regions(rows, responses: dict, w_range) -> Regions:
+    """The regions on the curves at the p values `rows` (`responses`: p → its curve; a row
+    without one stays unknown), 400 ω̄ each."""
+    p = np.asarray(rows, dtype=float)
     w = np.linspace(*w_range, 400)
-    code = np.full((rows, w.size), -1)
-    bar = progress_bar(total=rows, desc="shading", unit="curve", disable=not progress)
-    try:
-        for i, value in enumerate(p):
-            try:
-                response = frequency_response(
-                    apply(system, {param: float(value)}),
-                    *w_range,
-                    continuation=continuation,
-                    progress=False,
-                )
-            except FrequencyResponseError:  # no orbit at the range start: row unknown
-                continue
-            finally:
-                bar.update(1)
-            code[i] = _row(response, w)
-    finally:
-        bar.close()
+    code = np.full((len(p), w.size), -1)
+    for i, value in enumerate(p):
+        if float(value) in responses:
+            code[i] = _row(responses[float(value)], w)
     return Regions(p, w, code)

@@ -222,7 +222,8 @@ class OperatingMap:
         lines = [
             f"Operating map over ω̄ {self.w_range[0]:g}–{self.w_range[1]:g} and {self.param.key}"
             f" {self.p_range[0]:g}–{self.p_range[1]:g}{unit} (seed curves at"
-            f" {', '.join(f'{v:.4g}' for v in self.seeds)}): {len(self.loci)} loci,"
+            f" {', '.join(f'{v:.4g}' for v in self.seeds)}{self._rows_text()}):"
+            f" {len(self.loci)} loci,"
             f" {self.evaluations} corrections, {self.seconds:.1f} s",
             f"  {'id':>3} {'type':<28} {'P':>2} {'points':>6} {'ω̄ range':>17}"
             f" {'p range':>21}  ends",
@@ -239,13 +240,16 @@ class OperatingMap:
             for pt in points:
                 meets = ", ".join(str(i) for i in pt["loci"])
                 surface = f" ({pt['surface']})" if pt["surface"] else ""
-                refined = "" if pt["converged"] else "  (at the locus end, not refined)"
+                refined = "" if pt["converged"] else "  (not refined: at a locus point next to it)"
                 lines.append(
                     f"    {pt['type'] + surface:<28} ω̄ {pt['w']:.6f}  {self.param.key}"
                     f" {pt['p']:.6g}  on loci {meets}{refined}"
                 )
         lines.append("  Neimark–Sacker loci cannot occur here (det Φ = exp(−2ζnT) < 1).")
         return "\n".join(lines)
+
+    def _rows_text(self) -> str:
+        return "" if self.regions is None else f" and {len(self.regions.p)} shading curves"
 
     def to_dataframe(self):
         """One row per locus point (see the README's loci.csv columns)."""
