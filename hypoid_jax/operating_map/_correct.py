@@ -41,7 +41,7 @@ class Correction(eqx.Module):
 def _blank_point() -> Point:
     zero = jnp.zeros(())
     return Point(
-        jnp.zeros(3), jnp.zeros((3, 4)), jnp.zeros(2, complex), zero, zero, zero, jnp.asarray(False)
+        jnp.zeros(3), jnp.zeros((3, 4)), jnp.zeros(2, complex), zero, zero, jnp.asarray(False)
     )
 
 

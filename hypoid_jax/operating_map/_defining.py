@@ -116,7 +116,6 @@ class Point(eqx.Module):
     multipliers: Array
     amplitude: Float[Array, ""]
     x_min: Float[Array, ""]
-    x_max: Float[Array, ""]
     ok: Array
 
 
@@ -152,6 +151,5 @@ def evaluate(problem: LocusProblem, z, border_b, border_c) -> Point:
         multipliers=floquet_multipliers(jac[:2, :2] + jnp.eye(2)),  # ∂y/∂s = Φ
         amplitude=measures.amplitude,
         x_min=measures.x_min,
-        x_max=measures.x_max,
         ok=(flow.result == RESULTS.successful) & finite,
     )
