@@ -31,7 +31,6 @@ from ..engine import RESULTS, floquet_multipliers, measured_period, measures_fro
 from ..model import GearParameters, Model
 from ..study import StudyParameter, applied
 
-KINDS = (FOLD, PERIOD_DOUBLING, GRAZING_LOSS, GRAZING_BACK)
 _OFFSET = {FOLD: -1.0, PERIOD_DOUBLING: 1.0}  # Φ + offset·I
 _LEVEL = {GRAZING_LOSS: 1.0, GRAZING_BACK: -1.0}  # x_min − level
 

@@ -45,8 +45,7 @@ class LocusSettings:
 
 @dataclasses.dataclass
 class Event:
-    type: str  # "p_extremum", "cusp", "grazing_fold", "grazing_flip"
-    index: int  # lies between points index − 1 and index
+    type: str  # "p_extremum", "cusp", "grazing_fold", "grazing_flip", ...
     z: np.ndarray
     surface: str | None = None
     precision: float = float("nan")
@@ -101,14 +100,28 @@ class _Tracer:
         return out if bool(out.converged) else None
 
 
-def _tests(tracer: _Tracer, z, t, x_min) -> dict[str, float]:
-    tests = {"t_q": t[Q], "t_w": t[W]}
+def _test_names(tracer: _Tracer) -> tuple[str, ...]:
+    names = ("t_q", "t_w")
     if tracer.problem.kind in (FOLD, PERIOD_DOUBLING):  # their orbits change contact regime
-        tests["contact_loss"] = x_min - 1.0
-        tests["back_flank"] = x_min + 1.0
+        names += ("contact_loss", "back_flank")
     if tracer.flip is not None:
-        tests["flip_c"] = tracer.flip(z)
-    return tests
+        names += ("flip_c",)
+    return names
+
+
+def _test(tracer: _Tracer, name: str, z, t, x_min) -> float:
+    """One test function at a converged point (the flip coefficient is a compiled call)."""
+    if name in ("t_q", "t_w"):
+        return t[Q if name == "t_q" else W]
+    if name == "contact_loss":
+        return x_min - 1.0
+    if name == "back_flank":
+        return x_min + 1.0
+    return tracer.flip(z)
+
+
+def _tests(tracer: _Tracer, z, t, x_min) -> dict[str, float]:
+    return {name: _test(tracer, name, z, t, x_min) for name in _test_names(tracer)}
 
 
 def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
@@ -123,7 +136,7 @@ def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
         if out is None:
             return best, hi - lo, False
         t = tracer.tangent(out.point.jacobian, t_a)
-        f = _tests(tracer, np.asarray(out.z), t, float(out.point.x_min))[name]
+        f = _test(tracer, name, np.asarray(out.z), t, float(out.point.x_min))
         best = out
         step = min(sigma - lo, hi - sigma)
         if np.sign(f) == np.sign(flo):
@@ -139,7 +152,7 @@ def _refine(tracer: _Tracer, name, z_a, t_a, h, f_a, f_b, b, c):
     return best, hi - lo, False
 
 
-def _events(tracer, index, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
+def _events(tracer, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
     problem = tracer.problem
     changed = {k for k in tests_a if np.sign(tests_a[k]) * np.sign(tests_b[k]) < 0}
     found = []
@@ -149,14 +162,15 @@ def _events(tracer, index, z_a, t_a, h, tests_a, tests_b, b, c) -> list[Event]:
         todo = [("p_extremum", "t_q", None)]
     else:
         todo = []
-    kind_name = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
-    todo += [(kind_name, s, s) for s in ("contact_loss", "back_flank") if s in changed]
+    todo += [
+        (_grazing_event(problem), s, s) for s in ("contact_loss", "back_flank") if s in changed
+    ]
     if "flip_c" in changed:  # the doubling's criticality changes
         todo.append(("generalized_period_doubling", "flip_c", None))
     for type_, test, surface in todo:
         out, width, ok = _refine(tracer, test, z_a, t_a, h, tests_a[test], tests_b[test], b, c)
         if out is not None:
-            found.append(Event(type_, index, np.asarray(out.z), surface, width, ok))
+            found.append(Event(type_, np.asarray(out.z), surface, width, ok))
     return found
 
 
@@ -170,8 +184,8 @@ def _inside(box, z) -> tuple[bool, int | None, float | None]:
     return True, None, None
 
 
-def _record(run: Run, out, t, tests=None):
-    run.flip_c.append(np.nan if tests is None else tests.get("flip_c", np.nan))
+def _record(run: Run, out, t, tests):
+    run.flip_c.append(tests.get("flip_c", np.nan))
     run.z.append(np.asarray(out.z))
     run.tangent.append(t)
     run.multipliers.append(np.asarray(out.point.multipliers))
@@ -227,7 +241,7 @@ def trace_direction(tracer: _Tracer, start, t0, b, c, stop_near=None) -> Run:
             run.end = "left the p range" if index == Q else "left the ω̄ window"
             return run
         tests_new = _tests(tracer, z_new, t_new, float(new.point.x_min))
-        run.events += _events(tracer, len(run.z), z, t, h, tests, tests_new, b, c)
+        run.events += _events(tracer, z, t, h, tests, tests_new, b, c)
         _record(run, new, t_new, tests_new)
         if stop_near is not None and len(run.z) > 3:
             if np.linalg.norm(z_new - stop_near) < 1.5 * h and t_new @ t0 > 0:
@@ -243,6 +257,11 @@ GRAZING_END = 1e-6  # |x_min ∓ 1| at a locus' last point that makes its end a 
 
 
 _ACROSS = (1e-4, 1e-3, 3e-3, 1e-2, 3e-2)  # arclengths tried past a grazing–fold point
+
+
+def _grazing_event(problem: LocusProblem) -> str:
+    """The event where a fold's or a flip's orbit grazes a surface."""
+    return "grazing_fold" if problem.kind == FOLD else "grazing_flip"
 
 
 def _grazed_surface(problem: LocusProblem, x_min: float):
@@ -279,10 +298,10 @@ def _across_grazing(tracer: _Tracer, run: Run, z, t, b, c):
         if np.linalg.norm(z_new - z) > 0.1:  # another locus' point, not this one's
             continue
         t_new = tracer.tangent(out.point.jacobian, z_new - z)
-        type_ = "grazing_fold" if tracer.problem.kind == FOLD else "grazing_flip"
-        run.events.append(
-            Event(type_, len(run.z), z, name, float(np.linalg.norm(z_new - z)), False)
+        event = Event(
+            _grazing_event(tracer.problem), z, name, float(np.linalg.norm(z_new - z)), False
         )
+        run.events.append(event)
         return out, t_new, tracer.settings.ds
     return None
 
@@ -291,26 +310,13 @@ def _ended(problem: LocusProblem, run: Run, z):
     """Why the corrector fails: at a fold or flip whose orbit grazes a surface (a
     grazing–fold or grazing–flip point, past which the condition is met only through the
     grazing, non-smoothly), or for no reason seen."""
-    x_min = run.x_min[-1]
-    surface = None
-    if problem.kind in (FOLD, PERIOD_DOUBLING):
-        for name, level in (("contact_loss", 1.0), ("back_flank", -1.0)):
-            if abs(x_min - level) < GRAZING_END:
-                surface = name
-    if surface is None:
+    grazed = _grazed_surface(problem, run.x_min[-1])
+    if grazed is None:
         run.end = "step too small (the corrector fails: the locus may end here)"
         return
-    type_ = "grazing_fold" if problem.kind == FOLD else "grazing_flip"
-    run.events.append(
-        Event(
-            type_,
-            len(run.z) - 1,
-            z,
-            surface,
-            abs(x_min - (1.0 if surface == "contact_loss" else -1.0)),
-            False,
-        )
-    )
+    surface, level = grazed
+    type_ = _grazing_event(problem)
+    run.events.append(Event(type_, z, surface, abs(run.x_min[-1] - level), False))
     run.end = (
         f"{type_.replace('_', '–')} point ({surface.replace('_', ' ')}): the orbit"
         " grazes there, and beyond it the condition holds only through the grazing"

@@ -200,6 +200,7 @@ def operating_map(
     evaluations = 0
     values = _seeds(base, p_lo, p_hi, seeds)
     rows = list(np.linspace(p_lo, p_hi, shade)) if shade else []
+    end_rows = {len(values), len(values) + len(rows) - 1} if rows else set()
     responses, row_responses = {}, {}
     bar = progress_bar(
         total=len(values) + len(rows), desc="seed curves", unit="curve", disable=not progress
@@ -222,7 +223,7 @@ def operating_map(
                 bar.update(1)
             (responses if k < len(values) else row_responses)[float(p_seed)] = response
             cont = response.continuation
-            if k > len(values) and k == len(values) + len(rows) - 1 or k == len(values):
+            if k in end_rows:
                 continue  # the shading rows on the range ends seed nothing (as the seeds)
             crossings = {}  # (locus id) → ω̄ of its crossings of p_seed, solved when needed
             for branch, certificates in _branches(response, cont, max_period):
