@@ -134,7 +134,8 @@ def evaluate(problem: LocusProblem, z, border_b, border_c) -> Point:
             phi, flow = jax.jacfwd(end, has_aux=True)(s)
             a = phi + problem.offset * jnp.eye(2)
             g = bordered_scalar(a, border_b, border_c)
-            measures = measures_from_flow(model, flow, n, cont.integrator)
+            # Reported only: no derivatives (g does not depend on them).
+            measures = measures_from_flow(*jax.lax.stop_gradient((model, flow)), n, cont.integrator)
         else:
             flow = measured_period(model, s, n, cont.integrator)
             measures = measures_from_flow(model, flow, n, cont.integrator)
