@@ -189,6 +189,9 @@ def main() -> int:
     parser.add_argument("--sets", type=int, default=200)
     parser.add_argument("--seed", type=int, default=2026)
     parser.add_argument("--sweep-every", type=int, default=10)
+    parser.add_argument(
+        "--only", type=int, nargs="+", metavar="SET", help="run these sets only (same draws)"
+    )
     parser.add_argument("--out", default=str(Path(__file__).with_name("validate_report.md")))
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
@@ -198,6 +201,8 @@ def main() -> int:
     fast_s = ref_s = 0.0
     for i in range(args.sets):
         case = draw(rng, i)
+        if args.only and i not in args.only:
+            continue
         model, w, period = case["model"], case["w"], case["period"]
         integrator = hj.Integrator(rtol=1e-12, atol=1e-13)
         row = {"set": i, "period": period, "w": w}

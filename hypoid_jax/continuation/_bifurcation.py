@@ -115,7 +115,10 @@ def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
 
 
 PEAK_FLOOR = 1e-6  # amplitude (X) below this is Newton noise (no excitation): no peaks
-REJOIN_FLOOR = 1e-18  # |c_left|² below this: no subharmonic (|c| < 1e-9, noise), no rejoin
+# |c_left|² below this: no subharmonic, no rejoin. Newton (updates to ~1e-9) leaves |c| up
+# to ~1e-9 on a period-n orbit continued as period 2n (measured: 1.2e-9 beside a fold of
+# campaign set 7, where a floor of 1e-9 ended the branch at a false rejoin).
+REJOIN_FLOOR = 1e-14  # (|c| < 1e-7)
 BISECT_AFTER = 12  # Illinois iterations before the refinement falls back to bisection
 
 

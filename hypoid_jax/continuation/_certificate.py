@@ -228,9 +228,9 @@ def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
 
 def unique(special: SpecialPoints) -> np.ndarray:
     """A mask over the special-point rows: False for a repeat of an earlier row (the same
-    kind at the same orbit, to 1e-12), and for a fold at a branch point (in its bracket, to
-    AT_BRANCH_POINT in λ): where two branches cross, the tangent, and so its ω̄-component,
-    is not defined."""
+    kind at the same orbit, to 1e-12), and for a fold at a branch point or at a rejoin of a
+    period-doubled branch with its parent (in its bracket or the next, to AT_BRANCH_POINT in
+    λ): where two branches cross, the tangent, and so its ω̄-component, is not defined."""
     k = int(special.n)
     kind, u, index = np.asarray(special.kind), np.asarray(special.u), np.asarray(special.index)
     keep = np.arange(kind.shape[0]) < k
@@ -241,8 +241,8 @@ def unique(special: SpecialPoints) -> np.ndarray:
             # (Each is refined only roughly there: the corrector is singular.)
             at_branch_point = (
                 kind[i] == FOLD
-                and kind[j] == BRANCH_POINT
-                and index[i] == index[j]
+                and kind[j] in (BRANCH_POINT, REJOIN)
+                and abs(index[i] - index[j]) <= 1  # (the steps there may split it)
                 and abs(u[i, -1] - u[j, -1]) <= AT_BRANCH_POINT
             )
             if repeat or at_branch_point:

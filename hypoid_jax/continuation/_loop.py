@@ -80,6 +80,8 @@ class ContinuationState(eqx.Module):
     previous_psi: Float[Array, " K"]  # its test functions (NaN at first)
     ds: Float[Array, ""]  # continuation step
     guarded: Float[Array, ""]  # the step allowed by the test functions (inf: any)
+    expected: Float[Array, " G"]  # where each guarded function is predicted to reach zero
+    rechecked: Bool[Array, ""]  # the step from this base was shortened once for a lost zero
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " d+1"]
     newton_k: Int[Array, ""]
@@ -180,11 +182,13 @@ _GUARDED = np.array(GUARDED)  # the test functions that guard the step
 _GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not heading there
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 _GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
+_RECHECK = 0.25  # a step that passed a predicted zero without a sign change: retry this short
 
 
 def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
-    """The longest next step from `point` that no guarded test function heading for zero
-    can cross zero and come back within (inf if none is heading there).
+    """(The longest next step from `point` that no guarded test function heading for zero
+    can cross zero and come back within (inf if none is heading there), the arclength at
+    which the parabola of each guarded function reaches zero ahead (inf: none)).
 
     Each function is predicted ahead from its values at `point`, `base` and the point
     before (arclength by chords): by the line through the last two, the step may reach
@@ -220,7 +224,8 @@ def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
     turning = (c != 0) & (vertex > 0) & (disc < 0) & (psi_p * b < 0) & deep
     quadratic = jnp.where(turning, vertex, root + _GUARD_PAST * ds)
     quadratic = jnp.where(three, quadratic, jnp.inf)
-    return jnp.min(jnp.minimum(linear, quadratic))
+    expected = jnp.where(three & ~turning, root, jnp.inf)
+    return jnp.min(jnp.minimum(linear, quadratic)), expected
 
 
 def _nodes(p: _Point) -> Float[Array, "2 d+1"]:
@@ -284,6 +289,8 @@ def init(
         previous_psi=jnp.full(N_KINDS, jnp.nan),
         ds=jnp.asarray(cont.ds, dtype=float),
         guarded=jnp.asarray(jnp.inf),
+        expected=jnp.full(len(GUARDED), jnp.inf),
+        rechecked=jnp.asarray(False),
         eta=jnp.zeros(()),
         u_iter=u0,
         newton_k=jnp.zeros((), int),
@@ -359,7 +366,22 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     turn = point.tangent @ base.tangent
     close = jnp.linalg.norm(state.u_iter - target) <= jnp.maximum(state.eta, cont.ds_min)
     acceptable = converged & (first | (close & (turn >= cont.min_turn)))
-    accept = in_continue & acceptable
+    # A step that went past the zero its parabola predicted for a test function, and found
+    # no sign change there, may have stepped over two zeros (a multiplier through −1 and
+    # back: a period-doubling bubble; a fold pair): it is retried once, a quarter as long,
+    # so that the next prediction is made from inside the step.
+    stepped = jnp.linalg.norm(point.u - base.u)
+    same_sign = jnp.sign(base.psi[_GUARDED]) * jnp.sign(point.psi[_GUARDED]) > 0
+    lost_zero = jnp.any((state.expected <= stepped) & same_sign)
+    recheck = (
+        in_continue
+        & acceptable
+        & ~first
+        & lost_zero
+        & ~state.rechecked
+        & (_RECHECK * state.eta >= cont.ds_min)
+    )
+    accept = in_continue & acceptable & ~recheck
     reject = in_continue & (failed | (converged & ~acceptable))
 
     # -- continuation: store an accepted point, look for sign changes since the base -----
@@ -381,10 +403,11 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     # ds keeps its own course, so the steps are long again once the guard lets go. The
     # guard as a power-of-two factor too: a continuous limit would carry rounding into the
     # step sizes (and a batch would no longer reproduce one-by-one runs).
-    guard = _guarded_step(state.previous[0], state.previous_psi, base, point, ds_accept)
+    guard, expected = _guarded_step(state.previous[0], state.previous_psi, base, point, ds_accept)
     halvings = jnp.ceil(jnp.log2(jnp.maximum(ds_accept / guard, 1.0)))
     guarded = ds_accept * 0.5 ** jnp.where(jnp.isfinite(halvings), halvings, 0.0)
     guarded = jnp.where(accept & ~first, jnp.maximum(guarded, cont.ds_min), state.guarded)
+    expected = jnp.where(accept & ~first, expected, jnp.where(accept, jnp.inf, state.expected))
     start_refine = accept & jnp.any(flags)
 
     # -- refinement: an Illinois trial converged or failed ---------------------------------
@@ -430,7 +453,8 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     base = _select(move, new_base, base)
     step_to = jnp.minimum(ds, guarded)
     eta = jnp.where(keep_refining, illinois.trial(), jnp.where(move | reject, step_to, state.eta))
-    restart = keep_refining | move | reject
+    eta = jnp.where(recheck, _RECHECK * state.eta, eta)
+    restart = keep_refining | move | reject | recheck
     # (The first base is the start guess, not a branch point: nothing to extrapolate from.)
     previous = jnp.where(move, jnp.where(first, jnp.nan, _nodes(state.base)), state.previous)
     previous_psi = jnp.where(move, jnp.where(first, jnp.nan, state.base.psi), state.previous_psi)
@@ -482,6 +506,8 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         previous_psi=previous_psi,
         ds=ds,
         guarded=guarded,
+        expected=expected,
+        rechecked=jnp.where(move, False, state.rechecked | recheck),
         eta=eta,
         u_iter=u_iter,
         newton_k=newton_k,
