@@ -183,6 +183,7 @@ _GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not head
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 _GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
 _RECHECK = 0.25  # a step that passed a predicted zero without a sign change: retry this short
+_RECHECK_NEAR = 0.05  # ... or that ended this close to zero (relative to where it started)
 
 
 def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
@@ -366,13 +367,15 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     turn = point.tangent @ base.tangent
     close = jnp.linalg.norm(state.u_iter - target) <= jnp.maximum(state.eta, cont.ds_min)
     acceptable = converged & (first | (close & (turn >= cont.min_turn)))
-    # A step that went past the zero its parabola predicted for a test function, and found
-    # no sign change there, may have stepped over two zeros (a multiplier through −1 and
-    # back: a period-doubling bubble; a fold pair): it is retried once, a quarter as long,
-    # so that the next prediction is made from inside the step.
+    # A step that went past the zero its parabola predicted for a test function, or ended
+    # next to zero short of it, and found no sign change, may have stepped over two zeros
+    # (a multiplier through −1 and back: a period-doubling bubble; a fold pair): it is
+    # retried once, a quarter as long, so that the next prediction is made from inside it.
     stepped = jnp.linalg.norm(point.u - base.u)
-    same_sign = jnp.sign(base.psi[_GUARDED]) * jnp.sign(point.psi[_GUARDED]) > 0
-    lost_zero = jnp.any((state.expected <= stepped) & same_sign)
+    psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
+    same_sign = jnp.sign(psi_b) * jnp.sign(psi_p) > 0
+    near = (jnp.abs(psi_p) <= _RECHECK_NEAR * jnp.abs(psi_b)) & (state.expected <= 2 * stepped)
+    lost_zero = jnp.any(((state.expected <= stepped) | near) & same_sign)
     recheck = (
         in_continue
         & acceptable
