@@ -8,112 +8,136 @@ continuation, bifurcation diagrams, parameter studies, design sensitivities and 
 The package is built in wings, each importing only those before it:
 model ← engine ← continuation ← response ← {diagram, study, design} ← operating_map ← cli,
 with `reference` (an independent SciPy implementation) beside them. The public names are
-re-exported here.
+re-exported here, each wing imported on first use of one of its names (module `__getattr__`):
+`import hypoid_jax` itself imports only JAX and the engine's settings (float64, the XLA
+options, the persistent cache), and a command imports the wings it runs.
 """
 
-# ruff: noqa: I001  (the engine comes first: importing it sets the XLA CPU options and
-# float64 before JAX starts)
-from .engine import (
-    DOUBLE_SIDED,
-    NO_CONTACT,
-    NO_IMPACT,
-    REGIME_NAMES,
-    RESULTS,
-    SINGLE_SIDED,
-    Flow,
-    Integrator,
-    Measures,
-    Orbit,
-    Shooting,
-    Transient,
-    configure_cache,
-    contact_regime,
-    find_orbit,
-    floquet_multipliers,
-    measure_orbit,
-    monodromy,
-    orbit_at,
-    period_map,
-    physical_measures,
-    sample_phases,
-    sampled_period,
-    segmented_flow,
-    settle,
-    shoot,
-    simulate,
-    static_equilibrium,
-)
-from .model import (
-    Bearings,
-    ConfigError,
-    Problem,
-    GearFriction,
-    GearParameters,
-    MdofModel,
-    MeshFriction,
-    Model,
-    SupportedGear,
-    acceleration,
-    backlash,
-    gear_parameters,
-    load_config,
-    mesh_force,
-    min_stiffness_ratio,
-    named_gradient,
-    named_values,
-    parameter_names,
-    reference_gear,
-    with_named,
-)
-from .continuation import (
-    GRAZING_SURFACE,
-    KIND_NAMES,
-    Branch,
-    Continuation,
-    FrequencyResponseError,
-    NamedBranch,
-    SpecialPoints,
-    advance,
-    continue_orbit,
-    init,
-    make_continuation,
-    special_points,
-)
-from .response import FrequencyResponse, Hysteresis, frequency_response, hysteresis
-from .response import Jump as HysteresisJump
-from .diagram import (
-    Attractor,
-    ChaosScan,
-    ChaosWindow,
-    Diagram,
-    IsolaSearch,
-    LyapunovScan,
-    SweepSettings,
-    bifurcation_diagram,
-    classify_response,
-)
-from .study import Study, StudyError, StudyResult, load_study, run_study
-from .design import (
-    DesignSensitivity,
-    FoldGradient,
-    PeakDesign,
-    SensitivityError,
-    design_sensitivities,
-    design_sensitivity,
-    fold_gradients,
-    minimize_peak,
-    select_peak,
-)
-from .operating_map import Locus, LocusEvent, MapError, OperatingMap, operating_map
+import gc as _gc
+
+# Python's cyclic collector runs hundreds of times while JAX imports (it makes many objects,
+# few of them garbage): off for the import, then as it was (the wings' imports: the same).
+_collecting = _gc.isenabled()
+_gc.disable()
+try:
+    from . import engine as _engine  # its import sets float64, the XLA options, the cache
+finally:
+    if _collecting:
+        _gc.enable()
+
+_WINGS = {  # wing -> its public names re-exported here
+    "engine": (
+        "DOUBLE_SIDED",
+        "NO_CONTACT",
+        "NO_IMPACT",
+        "REGIME_NAMES",
+        "RESULTS",
+        "SINGLE_SIDED",
+        "Flow",
+        "Integrator",
+        "Measures",
+        "Orbit",
+        "Shooting",
+        "Transient",
+        "configure_cache",
+        "contact_regime",
+        "find_orbit",
+        "floquet_multipliers",
+        "measure_orbit",
+        "monodromy",
+        "orbit_at",
+        "period_map",
+        "physical_measures",
+        "sample_phases",
+        "sampled_period",
+        "segmented_flow",
+        "settle",
+        "shoot",
+        "simulate",
+        "static_equilibrium",
+    ),
+    "model": (
+        "Bearings",
+        "ConfigError",
+        "Problem",
+        "GearFriction",
+        "GearParameters",
+        "MdofModel",
+        "MeshFriction",
+        "Model",
+        "SupportedGear",
+        "acceleration",
+        "backlash",
+        "gear_parameters",
+        "load_config",
+        "mesh_force",
+        "min_stiffness_ratio",
+        "named_gradient",
+        "named_values",
+        "parameter_names",
+        "reference_gear",
+        "with_named",
+    ),
+    "continuation": (
+        "GRAZING_SURFACE",
+        "KIND_NAMES",
+        "Branch",
+        "Continuation",
+        "FrequencyResponseError",
+        "NamedBranch",
+        "SpecialPoints",
+        "advance",
+        "continue_orbit",
+        "init",
+        "make_continuation",
+        "special_points",
+    ),
+    "response": ("FrequencyResponse", "Hysteresis", "frequency_response", "hysteresis"),
+    "diagram": (
+        "Attractor",
+        "ChaosScan",
+        "ChaosWindow",
+        "Diagram",
+        "IsolaSearch",
+        "LyapunovScan",
+        "SweepSettings",
+        "bifurcation_diagram",
+        "classify_response",
+    ),
+    "study": ("Study", "StudyError", "StudyResult", "load_study", "run_study"),
+    "design": (
+        "DesignSensitivity",
+        "FoldGradient",
+        "PeakDesign",
+        "SensitivityError",
+        "design_sensitivities",
+        "design_sensitivity",
+        "fold_gradients",
+        "minimize_peak",
+        "select_peak",
+    ),
+    "operating_map": ("Locus", "LocusEvent", "MapError", "OperatingMap", "operating_map"),
+}
+_RENAMED = {"HysteresisJump": ("response", "Jump")}
+_PLOTTING = ("plot_frc", "plot_nvh", "plot_order_map")  # matplotlib, on first use
+_WHERE = {name: (wing, name) for wing, names in _WINGS.items() for name in names}
+_WHERE.update(_RENAMED)
+_WHERE.update({name: ("response", name) for name in _PLOTTING})
 
 __version__ = "0.1.0"
+__all__ = [*_WHERE, "__version__"]  # (the names are loaded on first use)
 
 
 def __getattr__(name):
-    # plot_frc is imported on first use, so that importing hypoid_jax (and the CLI) does not
-    # import matplotlib.
-    if name in ("plot_frc", "plot_nvh", "plot_order_map"):
-        from . import response
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")
+    wing, attribute = where
+    value = getattr(_engine.import_module(f"{__name__}.{wing}"), attribute)
+    if name not in _PLOTTING:  # (plotting: the response wing keeps its own lazy names)
+        globals()[name] = value
+    return value
 
-        return getattr(response, name)
-    raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))

@@ -12,10 +12,36 @@ DEFAULT_OUT = "frc_out"
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr (exit status 2)."""
+    """An ArgumentParser whose errors are one line on stderr (exit status 2).
+
+    A sub-parser may add its options when it is used (:meth:`on_first_use`): parsing its
+    arguments or its --help; a command whose options need a wing imports it only then."""
+
+    _pending = None
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def on_first_use(self, add_options) -> None:
+        """Call `add_options(self)` before this parser first parses or formats its help."""
+        self._pending = add_options
+
+    def _populate(self) -> None:
+        if self._pending is not None:
+            add, self._pending = self._pending, None
+            add(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self._populate()
+        return super().parse_known_args(args, namespace)
+
+    def format_help(self):
+        self._populate()
+        return super().format_help()
+
+    def format_usage(self):
+        self._populate()
+        return super().format_usage()
 
 
 def positive_float(text: str) -> float:

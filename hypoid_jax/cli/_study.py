@@ -17,9 +17,8 @@ from ._common import int_at_least, output_directory
 
 
 def add_study(sub, common) -> None:
-    """The ``study`` sub-parser."""
-    from ..study import DEFAULT_CHUNK, DEFAULT_WORKERS
-
+    """The ``study`` sub-parser (its options are added when it is used: their defaults come
+    from the study wing, which other commands need not import)."""
     p = sub.add_parser(
         "study",
         parents=[common],
@@ -31,6 +30,13 @@ def add_study(sub, common) -> None:
             " same DIR resumes."
         ),
     )
+    p.on_first_use(_study_options)
+    p.set_defaults(run=run_study_command)
+
+
+def _study_options(p) -> None:
+    from ..study import DEFAULT_CHUNK, DEFAULT_WORKERS
+
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument(
         "--workers",
@@ -52,7 +58,6 @@ def add_study(sub, common) -> None:
         help=f"parameter sets per vmapped call (default {DEFAULT_CHUNK})",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.set_defaults(run=run_study_command)
 
 
 def run_study_command(args) -> int:
