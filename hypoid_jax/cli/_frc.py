@@ -11,7 +11,9 @@ branch point), ``special_points.json`` (refined special points and the sweep jum
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 
 from ._common import (
     DEFAULT_OUT,
@@ -63,6 +65,9 @@ def run_frc(args) -> int:
     problem = load_problem(args.config)
     cont, w_min, w_max = range_and_continuation(problem, args)
     output_directory(args.out)
+    # The files' libraries (pandas, matplotlib: about a second to import) are imported
+    # meanwhile, while XLA loads and runs the continuation (it releases the interpreter).
+    threading.Thread(target=_import_writers, daemon=True, name="hypoid-jax-imports").start()
     try:
         response = curve(problem, args, cont, w_min, w_max, progress=not args.no_progress)
     except FrequencyResponseError as e:
@@ -74,3 +79,12 @@ def run_frc(args) -> int:
     print()
     print("Wrote " + ", ".join(str(path) for path in paths.values()))
     return 0 if response.ok else 1
+
+
+def _import_writers() -> None:
+    with contextlib.suppress(Exception):  # (then the writer's own import raises it)
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+        import matplotlib.lines  # noqa: F401
+        import matplotlib.patches  # noqa: F401
+        import pandas  # noqa: F401

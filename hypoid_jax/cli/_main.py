@@ -30,7 +30,38 @@ from ._study import add_study
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line; returns the exit status (never raises for user errors)."""
+    """Run the command line; returns the exit status (never raises for user errors).
+
+    Without `argv` (the ``hypoid-jax`` program, ``python -m hypoid_jax.cli``) it ends the
+    process itself once the output is flushed and the exit handlers have run: the
+    interpreter's teardown of the JAX runtime and its modules took 0.5–0.7 s of a warm
+    ``orbit`` run (2 cores, under load), and frees nothing the operating system would not.
+    """
+    code = _main(argv)
+    if argv is None:
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """os._exit after what a normal exit does that matters: buffers flushed, atexit handlers
+    run (logging, multiprocessing, tempfile cleanup, JAX's own). Returns (a normal exit
+    follows) if a non-daemon thread is still running or atexit cannot be run."""
+    import atexit
+    import threading
+
+    run_handlers = getattr(atexit, "_run_exitfuncs", None)
+    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
+    if run_handlers is None or any(t.is_alive() and not t.daemon for t in others):
+        return
+    run_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or broken pipe: nothing to keep
+            stream.flush()
+    os._exit(code)
+
+
+def _main(argv: list[str] | None) -> int:
     errors_as_nan()
     parser = _parser()
     try:

@@ -3,8 +3,10 @@ shooting), printed as JSON with its measures in non-dimensional and physical uni
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
+import threading
 
 import numpy as np
 
@@ -96,17 +98,24 @@ def _orbit_solver():
 
 
 def _run_orbit(args) -> int:
-    from ..continuation import busy
-    from ..engine import Shooting
-
     problem = problem_from_args(args)
-    shooting = Shooting(max_steps=args.max_newton_steps)
     if args.all:
-        return _all_orbits(args, problem, shooting)
+        from ..engine import Shooting
+
+        return _all_orbits(args, problem, Shooting(max_steps=args.max_newton_steps))
     model = problem.model(args.w)
-    clock = not args.no_progress and sys.stderr.isatty()
-    with busy("orbit: transient and Newton (the first run compiles)", clock):
-        numbers = _orbit_solver()(model, args.period, shooting, args.transient_periods)
+    clock = contextlib.nullcontext()
+    if not args.no_progress and sys.stderr.isatty():
+        from ..continuation import busy  # (the continuation wing: imported only for this)
+
+        clock = busy("orbit: transient and Newton (the first run compiles)")
+    # What the record needs (the measures' module imports diffrax) is imported meanwhile,
+    # while XLA loads the cached executable (it does not hold the interpreter's lock).
+    names = threading.Thread(target=_record_names, daemon=True, name="hypoid-jax-imports")
+    names.start()
+    with clock:
+        numbers = _solve(model, args, args.transient_periods, before_building=names.join)
+    names.join()
     ok = _succeeded(numbers)
     start = "transient"
     if not ok and args.transient_periods > 0:
@@ -114,11 +123,33 @@ def _run_orbit(args) -> int:
         # Newton far away; the closed-form linear steady state is a second start.
         from ..model import linear_state
 
-        retry = _orbit_solver()(model, args.period, shooting, 0, linear_state(model))
+        retry = _solve(model, args, 0, linear_state(model))
         if _succeeded(retry):
             numbers, ok, start = retry, True, "linear"
     write_json({**_head(args, problem), **_record(numbers, problem, args.w, start)})
     return 0 if ok else 1
+
+
+def _record_names() -> None:
+    with contextlib.suppress(Exception):  # (then the record's own import raises it)
+        from ..engine import REGIME_NAMES, physical_measures  # noqa: F401
+
+
+def _solve(model, args, transient_periods: int, guess=None, before_building=None) -> dict:
+    """The numbers of `_orbit_numbers` for the command's settings. Export-cached under a name
+    of those settings: a warm run builds no Shooting (whose solver imports diffrax);
+    `before_building` runs before a cold one does (one thread importing the engine)."""
+
+    def arguments():
+        if before_building is not None:
+            before_building()
+        from ..engine import Shooting
+
+        shooting = Shooting(max_steps=args.max_newton_steps)
+        return (model, args.period, shooting, transient_periods, guess)
+
+    alias = ("orbit", args.period, args.max_newton_steps, transient_periods)
+    return _orbit_solver().by_alias(alias, (model, guess), arguments)
 
 
 def _succeeded(numbers) -> bool:

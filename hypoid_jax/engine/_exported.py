@@ -7,11 +7,18 @@ module next to it, keyed by the static structure and the array shapes of its arg
 by a hash of this package's source and the library versions; a later process deserializes it
 and goes straight to the (cached) compile. Anything that cannot be exported (e.g. equinox's
 runtime checks in "raise" mode insert host callbacks) falls back to `eqx.filter_jit`.
+
+A caller that can name the static part of the arguments more cheaply than by building it
+(the orbit command: its Shooting settings, whose solver classes import diffrax) uses
+:meth:`exported.by_alias`: a small alias file maps that name to the module's key, and a later
+process runs the module on the array leaves alone.
 """
 
+import contextlib
 import functools
 import hashlib
 import importlib.metadata
+import operator
 import os
 from pathlib import Path
 
@@ -40,6 +47,19 @@ def _source_fingerprint() -> str:
     return digest.hexdigest()
 
 
+def _signature(leaves, treedef, static) -> str:
+    """The static structure, static values and array shapes of arguments, as a string
+    (from their array leaves and structure, and their static part)."""
+    static_leaves, static_def = jax.tree.flatten(static)
+    # str(treedef) carries the static fields; avoid equinox's (slow) pretty repr. The backend
+    # too: a module is lowered for one platform (and the solver's code depends on it), while
+    # a cache directory may be shared by CPU and GPU machines.
+    return repr(
+        (jax.default_backend(), str(treedef), str(static_def), [repr(x) for x in static_leaves])
+        + tuple((x.shape, str(x.dtype)) for x in leaves)
+    )
+
+
 def _cache_dir() -> Path | None:
     if not jax.config.jax_enable_compilation_cache:
         return None
@@ -64,6 +84,60 @@ class exported:
     def __call__(self, *args):
         return self.specialised(*args)(*args)
 
+    def by_alias(self, alias, arrays: tuple, make_args):
+        """`fn(*make_args())` (``returns_dict`` functions only), with `make_args` not called
+        when an earlier process recorded the module under this alias.
+
+        Args:
+            alias: a value whose repr, with this package's source, the library versions and
+                the structure of `arrays`, determines the static part of `make_args()` (the
+                orbit command: its period, Newton cap and transient length).
+            arrays: the parts of `make_args()` that hold all its array leaves, in the same
+                order (checked, identity, before an alias is written).
+            make_args: builds the arguments.
+        """
+        directory = _cache_dir()
+        if directory is None or not self.returns_dict:
+            return self(*make_args())
+        dynamic, static = eqx.partition(arrays, eqx.is_array)
+        leaves, treedef = jax.tree.flatten(dynamic)
+        signature = repr(alias) + _signature(leaves, treedef, static)
+        name = hashlib.sha256((_source_fingerprint() + signature).encode())
+        link = directory / f"{self.fn.__name__}-{name.hexdigest()[:32]}.alias"
+        call = self._by_link(directory, link, leaves)
+        if call is not None:
+            return call(*jax.device_put(leaves, jax.devices()[0]))
+        args = make_args()
+        run = self.specialised(*args)
+        out = run(*args)
+        key = getattr(run, "key", None)
+        full = jax.tree.leaves(eqx.filter(args, eqx.is_array))
+        if key is not None and len(full) == len(leaves) and all(map(operator.is_, full, leaves)):
+            with contextlib.suppress(OSError):  # no alias: the next run builds its arguments
+                tmp = link.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_text(key)
+                tmp.replace(link)
+        return out
+
+    def _by_link(self, directory, link, leaves):
+        """The compiled call recorded under `link` if it takes these leaves, else None."""
+        try:
+            key = link.read_text().strip()
+        except OSError:
+            return None
+        call = self._calls.get(key)
+        if call is None:
+            path = directory / f"{self.fn.__name__}-{key}.jaxexport"
+            try:
+                module = export.deserialize(bytearray(path.read_bytes()))
+            except Exception:  # noqa: BLE001 - missing or damaged: build the arguments
+                return None
+            avals = [(tuple(a.shape), str(a.dtype)) for a in module.in_avals]
+            if avals != [(tuple(x.shape), str(x.dtype)) for x in leaves]:
+                return None
+            call = self._calls[key] = jax.jit(module.call)
+        return call or None
+
     def specialised(self, *args):
         """The function for arguments of the structure, static values and shapes of `args`.
 
@@ -76,14 +150,7 @@ class exported:
             return self.jitted
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dynamic)
-        static_leaves, static_def = jax.tree.flatten(static)
-        # str(treedef) carries the static fields; avoid equinox's (slow) pretty repr.
-        # The backend too: a module is lowered for one platform (and the solver's code
-        # depends on it), while a cache directory may be shared by CPU and GPU machines.
-        signature = repr(
-            (jax.default_backend(), str(treedef), str(static_def), [repr(x) for x in static_leaves])
-            + tuple((x.shape, str(x.dtype)) for x in leaves)
-        )
+        signature = _signature(leaves, treedef, static)
         key = hashlib.sha256((_source_fingerprint() + signature).encode()).hexdigest()[:32]
         call = self._calls.get(key)
         if call is None:
@@ -106,6 +173,7 @@ class exported:
             return eqx.combine(jax.tree.unflatten(structure, out), state_static)
 
         run.flat = call  # on the array leaves of the arguments (all host or all committed)
+        run.key = key
         return run
 
     def _load_or_export(self, directory, key, leaves, treedef, static):
