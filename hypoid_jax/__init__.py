@@ -14,6 +14,8 @@ options, the persistent cache), and a command imports the wings it runs.
 """
 
 import gc as _gc
+import sys as _sys
+import types as _types
 
 # Python's cyclic collector runs hundreds of times while JAX imports (it makes many objects,
 # few of them garbage): off for the import, then as it was (the wings' imports: the same).
@@ -130,6 +132,8 @@ __all__ = [*_WHERE, "__version__"]  # (the names are loaded on first use)
 
 def __getattr__(name):
     where = _WHERE.get(name)
+    if where is None and name in _WINGS:  # hj.response, hj.model, ...: the wing itself
+        return _engine.import_module(f"{__name__}.{name}")
     if where is None:
         raise AttributeError(f"module 'hypoid_jax' has no attribute {name!r}")
     wing, attribute = where
@@ -140,4 +144,17 @@ def __getattr__(name):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+    return sorted(set(globals()) | set(_WHERE) | set(_WINGS))
+
+
+class _Package(_types.ModuleType):
+    """This module, keeping a public name that is also a wing's name (operating_map: the
+    function) when that wing is imported (the import system would bind the wing to it)."""
+
+    def __setattr__(self, name, value):
+        if name in _WHERE and isinstance(value, _types.ModuleType):
+            value = __getattr__(name)
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package
