@@ -1,6 +1,6 @@
 """`hypoid-jax orbit --w W` as a user waits for it, against a SciPy script doing the same job.
 
-Each run is a fresh process (wall time, from start to exit):
+Each run is a fresh process (wall time, from start to exit); rows give the min and median:
 
 - `python -c "import hypoid_jax"`: the import alone;
 - `hypoid-jax orbit --w W` with a private, empty persistent cache (cold: traces and
@@ -10,14 +10,20 @@ Each run is a fresh process (wall time, from start to exit):
 - the baseline: a SciPy script doing the same job with hypoid_jax.reference (200-period
   transient from rest under the mean load, then exact-event Newton shooting).
 
+With --baseline DIR (another checkout, e.g. `git worktree add /tmp/base HEAD~1`) the import
+and the warm run are also timed from DIR's code, alternating with this checkout's run by
+run, so that both see the same load (use it on a shared machine).
+
 Nothing is asserted; numbers go to stdout.
 
-    python benchmarks/bench_orbit_cli.py [--w 1.0] [--reps 3]
+    python benchmarks/bench_orbit_cli.py [--w 1.0] [--reps 3] [--baseline DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -32,51 +38,62 @@ y = ref.transient(p, np.array([1.3, 0.0]), 200)
 r = ref.shoot(p, y)
 print(r.converged, r.s)
 """
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def timed(cmd, env=None) -> float:
+def timed(cmd, env=None, cwd=None) -> float:
     t = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     if done.returncode != 0:
         raise SystemExit(f"{cmd} failed: {done.stderr[-2000:]}")
     return time.perf_counter() - t
+
+
+def row(name, xs) -> None:
+    xs = xs if isinstance(xs, list) else [xs]
+    all_ = ", ".join(f"{x:.2f}" for x in xs)
+    print(f"  {name:<44} min {min(xs):5.2f} s  median {statistics.median(xs):5.2f} s  ({all_})")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--w", type=float, default=1.0)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, help="another checkout, timed alternately")
     args = ap.parse_args()
-    import os
 
-    exe = Path(sys.executable).with_name("hypoid-jax")
-    cli = [str(exe)] if exe.exists() else [sys.executable, "-m", "hypoid_jax.cli"]
-    orbit = [*cli, "orbit", "--w", str(args.w)]
     base = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     base.pop("HYPOID_JAX_NO_CACHE", None)
+    base.pop("PYTHONPATH", None)
+    trees = {"": ROOT} | ({" (baseline)": args.baseline.resolve()} if args.baseline else {})
+    cli = [sys.executable, "-m", "hypoid_jax.cli", "orbit", "--w", str(args.w)]
     with tempfile.TemporaryDirectory() as cache:
-        env = {**base, "XDG_CACHE_HOME": cache}
-        imports = [
-            timed([sys.executable, "-c", "import hypoid_jax"], env) for _ in range(args.reps)
-        ]
-        cold = timed(orbit, env)
-        warm = [timed(orbit, env) for _ in range(args.reps)]
-        off = [timed([*orbit, "--no-cache"], env) for _ in range(args.reps)]
+
+        def env(tree):  # the tree's code first on the path; cwd is the tree as well
+            return {**base, "XDG_CACHE_HOME": cache, "PYTHONPATH": str(tree)}
+
+        times = {f"{what}{tag}": [] for what in ("import", "warm") for tag in trees}
+        cold = {tag: timed(cli, env(tree), tree) for tag, tree in trees.items()}
+        for _ in range(args.reps):
+            for tag, tree in trees.items():
+                imp = [sys.executable, "-c", "import hypoid_jax"]
+                times[f"import{tag}"].append(timed(imp, env(tree), tree))
+                times[f"warm{tag}"].append(timed(cli, env(tree), tree))
+        off = [timed([*cli, "--no-cache"], env(ROOT), ROOT) for _ in range(args.reps)]
+    scipy_env = {**base, "PYTHONPATH": str(ROOT)}
     scipy = [
-        timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], base) for _ in range(args.reps)
+        timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], scipy_env)
+        for _ in range(args.reps)
     ]
 
-    def row(name, xs):
-        xs = xs if isinstance(xs, list) else [xs]
-        print(f"  {name:<40} {min(xs):6.2f} s  (all: {', '.join(f'{x:.2f}' for x in xs)})")
-
     print(f"hypoid-jax orbit --w {args.w}: wall time of fresh processes")
-    row("import hypoid_jax", imports)
-    row("orbit, cache cold (trace + compile)", cold)
-    row("orbit, cache warm (exported solver)", warm)
+    for tag in trees:
+        row(f"import hypoid_jax{tag}", times[f"import{tag}"])
+        row(f"orbit, cache cold (trace + compile){tag}", cold[tag])
+        row(f"orbit, cache warm (exported solver){tag}", times[f"warm{tag}"])
     row("orbit --no-cache", off)
     row("SciPy script, same job (baseline)", scipy)
-    print(f"  warm / SciPy: {min(warm) / min(scipy):.2f}")
+    print(f"  warm / SciPy (min): {min(times['warm']) / min(scipy):.2f}")
 
 
 if __name__ == "__main__":
