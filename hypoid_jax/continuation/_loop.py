@@ -81,6 +81,7 @@ class ContinuationState(eqx.Module):
     ds: Float[Array, ""]  # continuation step
     guarded: Float[Array, ""]  # the step allowed by the test functions (inf: any)
     expected: Float[Array, " G"]  # where each guarded function is predicted to reach zero
+    parabola: Float[Array, "2 G"]  # its slope and curvature there (ψ ≈ ψ_b + bσ + cσ²)
     rechecked: Bool[Array, ""]  # the step from this base was shortened once for a lost zero
     eta: Float[Array, ""]  # arclength of the current target along base.tangent
     u_iter: Float[Array, " d+1"]
@@ -184,12 +185,14 @@ _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola'
 _GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
 _RECHECK = 0.25  # a step that passed a predicted zero without a sign change: retry this short
 _RECHECK_NEAR = 0.05  # ... or that ended this close to zero (relative to where it started)
+_RECHECK_MISS = 0.25  # ... or this far from the parabola's prediction (relative, likewise)
 
 
 def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
     """(The longest next step from `point` that no guarded test function heading for zero
     can cross zero and come back within (inf if none is heading there), the arclength at
-    which the parabola of each guarded function reaches zero ahead (inf: none)).
+    which the parabola of each guarded function reaches zero ahead (inf: none), and the
+    parabola's [slope, curvature] at `point`).
 
     Each function is predicted ahead from its values at `point`, `base` and the point
     before (arclength by chords): by the line through the last two, the step may reach
@@ -226,7 +229,7 @@ def _guarded_step(previous_u, previous_psi, base: _Point, point: _Point, ds):
     quadratic = jnp.where(turning, vertex, root + _GUARD_PAST * ds)
     quadratic = jnp.where(three, quadratic, jnp.inf)
     expected = jnp.where(three & ~turning, root, jnp.inf)
-    return jnp.min(jnp.minimum(linear, quadratic)), expected
+    return jnp.min(jnp.minimum(linear, quadratic)), expected, jnp.stack([b, c])
 
 
 def _nodes(p: _Point) -> Float[Array, "2 d+1"]:
@@ -291,6 +294,7 @@ def init(
         ds=jnp.asarray(cont.ds, dtype=float),
         guarded=jnp.asarray(jnp.inf),
         expected=jnp.full(len(GUARDED), jnp.inf),
+        parabola=jnp.zeros((2, len(GUARDED))),
         rechecked=jnp.asarray(False),
         eta=jnp.zeros(()),
         u_iter=u0,
@@ -368,13 +372,18 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     close = jnp.linalg.norm(state.u_iter - target) <= jnp.maximum(state.eta, cont.ds_min)
     acceptable = converged & (first | (close & (turn >= cont.min_turn)))
     # A step that went past the zero its parabola predicted for a test function, or ended
-    # next to zero short of it, and found no sign change, may have stepped over two zeros
-    # (a multiplier through −1 and back: a period-doubling bubble; a fold pair): it is
-    # retried once, a quarter as long, so that the next prediction is made from inside it.
+    # next to zero short of it, or far from the parabola, and found no sign change, may have
+    # stepped over two zeros (a multiplier through −1 and back: a period-doubling bubble; a
+    # fold pair): it is retried once, a quarter as long, so that the next prediction is
+    # made from inside it.
     stepped = jnp.linalg.norm(point.u - base.u)
     psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
     same_sign = jnp.sign(psi_b) * jnp.sign(psi_p) > 0
-    near = (jnp.abs(psi_p) <= _RECHECK_NEAR * jnp.abs(psi_b)) & (state.expected <= 2 * stepped)
+    predicted = psi_b + (state.parabola[0] + state.parabola[1] * stepped) * stepped
+    unresolved = (jnp.abs(psi_p) <= _RECHECK_NEAR * jnp.abs(psi_b)) | (
+        jnp.abs(psi_p - predicted) > _RECHECK_MISS * jnp.abs(psi_b)
+    )
+    near = unresolved & (state.expected <= 2 * stepped)
     lost_zero = jnp.any(((state.expected <= stepped) | near) & same_sign)
     recheck = (
         in_continue
@@ -406,11 +415,14 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     # ds keeps its own course, so the steps are long again once the guard lets go. The
     # guard as a power-of-two factor too: a continuous limit would carry rounding into the
     # step sizes (and a batch would no longer reproduce one-by-one runs).
-    guard, expected = _guarded_step(state.previous[0], state.previous_psi, base, point, ds_accept)
+    guard, expected, parabola = _guarded_step(
+        state.previous[0], state.previous_psi, base, point, ds_accept
+    )
     halvings = jnp.ceil(jnp.log2(jnp.maximum(ds_accept / guard, 1.0)))
     guarded = ds_accept * 0.5 ** jnp.where(jnp.isfinite(halvings), halvings, 0.0)
     guarded = jnp.where(accept & ~first, jnp.maximum(guarded, cont.ds_min), state.guarded)
     expected = jnp.where(accept & ~first, expected, jnp.where(accept, jnp.inf, state.expected))
+    parabola = jnp.where(accept, parabola, state.parabola)
     start_refine = accept & jnp.any(flags)
 
     # -- refinement: an Illinois trial converged or failed ---------------------------------
@@ -510,6 +522,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         ds=ds,
         guarded=guarded,
         expected=expected,
+        parabola=parabola,
         rechecked=jnp.where(move, False, state.rechecked | recheck),
         eta=eta,
         u_iter=u_iter,

@@ -2,7 +2,8 @@
 smallest window that reproduces it, checked against the independent SciPy code.
 
 Each failed on the tree before its fix: set 168's period-doubling bubble was stepped over
-(a step ended within 2 % of zero short of the predicted zero and the function turned back);
+(a step ended within 2 % of zero short of the predicted zero and the function turned back),
+and set 93's (both ends of the step far from zero);
 set 7's period-2 run of a period-1 orbit ended at a "rejoin" made of Newton noise
 (|c| ~ 1e-9) next to a fold, losing the rest of the curve; set 55 listed an uncertified fold
 at the rejoin where its period-2 branch meets the period-1 orbit.
@@ -21,6 +22,16 @@ SET_168 = dict(
         [1.128371909925959, 2.262922751356066],
         [0.06929764314051011, 2.6915170280664067],
         [0.12537201260579306, 3.1984374614653746],
+    ],
+)
+SET_93 = dict(
+    zeta=0.12193169016048376,
+    Fm=0.14838891906080554,
+    stiffness=[[0.4157410596650551, 5.263470175854838]],
+    ste=[
+        [0.6793202572762409, 0.42157422497206537],
+        [0.18898085599051173, 0.5558915796283258],
+        [0.12329705504959186, 2.4617181267829626],
     ],
 )
 SET_7 = dict(
@@ -66,6 +77,22 @@ def test_a_bubble_entered_and_left_within_one_step_is_found():
     assert inside.size and outside.size
     assert np.min(_scipy_multipliers(model, u[inside[0]]).real) > -1.0
     assert np.min(_scipy_multipliers(model, u[outside[-1]]).real) < -1.0
+
+
+def test_a_bubble_between_two_points_far_from_zero_is_found():
+    # Set 93: the multiplier dips from -0.82 to -1.009 and back to -0.85 within 0.014 in
+    # ω̄; both ends of the step that held it were far from zero, but far from the parabola's
+    # prediction too.
+    model = hj.Model.create(**SET_93)
+    r = hj.frequency_response(model, 0.33, 0.42, progress=False)
+    pds = [row for row in r.special_points_table() if row["type"] == "period_doubling"]
+    assert len(pds) == 2 and all(row["certified"] for row in pds)
+    lo, hi = sorted(row["w"] for row in pds)
+    assert 0.001 < hi - lo < 0.005
+    u = np.asarray(r.branch.u[: r.n_points])
+    inside = np.flatnonzero((u[:, -1] > lo + 2e-4) & (u[:, -1] < hi - 2e-4))
+    assert inside.size
+    assert np.min(_scipy_multipliers(model, u[inside[0]]).real) < -1.0
 
 
 def test_noise_in_the_subharmonic_of_a_period_one_orbit_is_no_rejoin():
