@@ -11,6 +11,7 @@ import math
 import os
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -77,21 +78,39 @@ def _np(x):
     return np.asarray(x)
 
 
-def _point_columns(lam, measures, multipliers, model: Model, parameter: str, gear) -> dict:
-    """Columns shared by branch points and special points (rows already selected)."""
-    lam = _np(lam)
-    w = lam if parameter == "w" else np.full_like(lam, float(model.w))
-    cols = {} if parameter == "w" else {parameter: lam}
+_PHYSICAL = ("dte_pp_um", "max_mesh_force_N", "dynamic_factor", "max_dte_acceleration_m_s2")
+
+
+@eqx.filter_jit
+def _physical_columns(w, measures, gear) -> dict:
+    """The gear's physical columns of every row of a buffer, in one compiled call (its
+    shapes are the buffer's capacity: one program per capacity; done op by op, a fresh
+    process loaded a dozen tiny programs from the cache, ~0.3 s)."""
+    phys = physical_measures(measures, gear)
+    columns = {"rpm": gear.pinion_rpm(w), "mesh_frequency_hz": gear.mesh_frequency_hz(w)}
+    return columns | {name: phys[name] for name in _PHYSICAL}
+
+
+def _point_columns(lam, measures, multipliers, model: Model, parameter: str, gear, n) -> dict:
+    """Columns shared by branch points and special points: the first `n` rows of buffers
+    (the arrays in full, as stored)."""
+    full = _np(lam)
+    w_full = full if parameter == "w" else np.full_like(full, float(model.w))
+    physical = {}
+    if gear is not None:
+        physical = {k: _np(v)[:n] for k, v in _physical_columns(w_full, measures, gear).items()}
+    measures, multipliers = _rows(measures, n), _np(multipliers)[:n]
+    w = w_full[:n]
+    cols = {} if parameter == "w" else {parameter: full[:n]}
     nan = np.full_like(w, np.nan)
     cols["w"] = w
-    cols["rpm"] = _np(gear.pinion_rpm(w)) if gear is not None else nan
-    cols["mesh_frequency_hz"] = _np(gear.mesh_frequency_hz(w)) if gear is not None else nan
+    cols["rpm"] = physical.get("rpm", nan)
+    cols["mesh_frequency_hz"] = physical.get("mesh_frequency_hz", nan)
     for name in ("amplitude", "x_max", "x_min", "mean", "rms"):
         cols[name] = _np(getattr(measures, name))
-    phys = physical_measures(measures, gear) if gear is not None else {}
-    for name in ("dte_pp_um", "max_mesh_force_N", "dynamic_factor", "max_dte_acceleration_m_s2"):
-        cols[name] = _np(phys[name]) if gear is not None else nan
-    mu = _np(multipliers)
+    for name in _PHYSICAL:
+        cols[name] = physical.get(name, nan)
+    mu = multipliers
     cols["mu1_re"], cols["mu1_im"] = mu[:, 0].real, mu[:, 0].imag
     cols["mu2_re"], cols["mu2_im"] = mu[:, 1].real, mu[:, 1].imag
     cols["abs_mu_max"] = np.max(np.abs(mu), axis=1)
@@ -242,14 +261,13 @@ class FrequencyResponse:
         import pandas as pd
 
         b, n = self.branch, self.n_points
-        measures = _rows(b.measures, n)
         cols = _point_columns(
-            b.u[:n, -1], measures, b.multipliers[:n], b.model, self.parameter, self.gear
+            _np(b.u)[:, -1], b.measures, b.multipliers, b.model, self.parameter, self.gear, n
         )
-        cols["stable"] = _np(b.stable[:n]).astype(bool)
-        cols["regime"] = [REGIME_NAMES[int(r)] for r in measures.regime]
-        cols["det_error"] = _np(b.det_error[:n])
-        cols["newton_steps"] = _np(b.newton_steps[:n]).astype(int)
+        cols["stable"] = _np(b.stable)[:n].astype(bool)
+        cols["regime"] = [REGIME_NAMES[int(r)] for r in _np(b.measures.regime)[:n]]
+        cols["det_error"] = _np(b.det_error)[:n]
+        cols["newton_steps"] = _np(b.newton_steps)[:n].astype(int)
         order = ([self.parameter] if self.parameter != "w" else []) + list(COLUMNS)
         order += [c for c in cols if c not in order]  # n degrees of freedom: coordinates
         return pd.DataFrame({c: cols[c] for c in order})
@@ -261,22 +279,27 @@ class FrequencyResponse:
     @functools.cached_property
     def _special_cols(self) -> dict:
         sp, k = self.special, int(self.special.n)
-        measures = _rows(sp.measures, k)
         cols = _point_columns(
-            sp.u[:k, -1], measures, sp.multipliers[:k], self.branch.model, self.parameter, self.gear
+            _np(sp.u)[:, -1],
+            sp.measures,
+            sp.multipliers,
+            self.branch.model,
+            self.parameter,
+            self.gear,
+            k,
         )
-        kinds = [int(x) for x in _np(sp.kind[:k])]
+        kinds = [int(x) for x in _np(sp.kind)[:k]]
         cols["type"] = [KIND_NAMES[x] for x in kinds]
         cols["surface"] = [GRAZING_SURFACE.get(x) for x in kinds]
-        cols["precision"] = _np(sp.precision[:k])
-        cols["test_value"] = _np(sp.test_value[:k])
-        cols["converged"] = _np(sp.converged[:k]).astype(bool)
-        cols["branch_index"] = _np(sp.index[:k]).astype(int)
+        cols["precision"] = _np(sp.precision)[:k]
+        cols["test_value"] = _np(sp.test_value)[:k]
+        cols["converged"] = _np(sp.converged)[:k].astype(bool)
+        cols["branch_index"] = _np(sp.index)[:k].astype(int)
         c = self._certificates
         cols["certified"], cols["reason"] = c.certified[:k], list(c.reason[:k])
         cols["grazing_induced"], cols["near_grazing"] = c.grazing_induced[:k], c.near_grazing[:k]
         cols["residual"] = c.residual[:k]
-        mu = _np(sp.multipliers[:k])
+        mu = _np(sp.multipliers)[:k]
         cols["multipliers"] = [[[float(m.real), float(m.imag)] for m in row] for row in mu]
         cols["torus_ratio"] = [
             torus_ratio(row) if kind == NEIMARK_SACKER else None
