@@ -184,7 +184,6 @@ _GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not head
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 _GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
 _RECHECK = 0.25  # a step that passed a predicted zero without a sign change: retry this short
-_RECHECK_AIM = 1.25  # ... one that reached 80 % of the way to a predicted zero, likewise
 _RECHECK_NEAR = 0.05  # ... or that ended this close to zero (relative to where it started)
 _RECHECK_MISS = 0.25  # ... or this far from the parabola's prediction (relative, likewise)
 
@@ -372,11 +371,11 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
     turn = point.tangent @ base.tangent
     close = jnp.linalg.norm(state.u_iter - target) <= jnp.maximum(state.eta, cont.ds_min)
     acceptable = converged & (first | (close & (turn >= cont.min_turn)))
-    # A step that went past (or nearly to) the zero its parabola predicted for a test
-    # function, or ended next to zero short of it, or far from the parabola, and found no
-    # sign change, may have stepped over two zeros (a multiplier through −1 and back: a
-    # period-doubling bubble; a fold pair): it is retried once, a quarter as long, so that
-    # the next prediction is made from inside it.
+    # A step that went past the zero its parabola predicted for a test function, or ended
+    # next to zero short of it, or far from the parabola, and found no sign change, may have
+    # stepped over two zeros (a multiplier through −1 and back: a period-doubling bubble; a
+    # fold pair): it is retried once, a quarter as long, so that the next prediction is
+    # made from inside it.
     stepped = jnp.linalg.norm(point.u - base.u)
     psi_b, psi_p = base.psi[_GUARDED], point.psi[_GUARDED]
     same_sign = jnp.sign(psi_b) * jnp.sign(psi_p) > 0
@@ -385,8 +384,7 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
         jnp.abs(psi_p - predicted) > _RECHECK_MISS * jnp.abs(psi_b)
     )
     near = unresolved & (state.expected <= 2 * stepped)
-    aimed = state.expected <= _RECHECK_AIM * stepped  # it went past it, or nearly there
-    lost_zero = jnp.any((aimed | near) & same_sign)
+    lost_zero = jnp.any(((state.expected <= stepped) | near) & same_sign)
     recheck = (
         in_continue
         & acceptable
