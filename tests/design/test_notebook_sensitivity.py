@@ -8,11 +8,14 @@ compilations with the same static settings (capacity 400).
 import re
 from pathlib import Path
 
+import pytest
 from helpers import run_notebook_small
 
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "sensitivity.ipynb"
 
 
+# A whole notebook (~30-55 s): a long validation run of the docs, with -m slow.
+@pytest.mark.slow
 def test_sensitivity_notebook_runs_small(tmp_path, monkeypatch):
     # inline backend: the figures come out as image/png outputs
     backend = "module://matplotlib_inline.backend_inline"

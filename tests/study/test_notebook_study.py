@@ -3,11 +3,14 @@
 import os
 from pathlib import Path
 
+import pytest
 from helpers import run_notebook_small
 
 NOTEBOOK = Path(__file__).resolve().parents[2] / "notebooks" / "parameter_study.ipynb"
 
 
+# A whole notebook (~30-55 s): a long validation run of the docs, with -m slow.
+@pytest.mark.slow
 def test_parameter_study_notebook_runs_small(tmp_path, monkeypatch):
     monkeypatch.setenv("EQX_ON_ERROR", os.environ.get("EQX_ON_ERROR", "nan"))
     outputs = run_notebook_small(NOTEBOOK, tmp_path, monkeypatch, "Agg")
