@@ -60,6 +60,21 @@ def _signature(leaves, treedef, static) -> str:
     )
 
 
+def _key(signature: str) -> str:
+    """The cache key of a signature, with this package's source and the library versions."""
+    return hashlib.sha256((_source_fingerprint() + signature).encode()).hexdigest()[:32]
+
+
+def _write_whole(path: Path, data: bytes | str) -> None:
+    """Write `path` through a temporary file: processes may write the same entry at once."""
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    if isinstance(data, str):
+        tmp.write_text(data)
+    else:
+        tmp.write_bytes(data)
+    tmp.replace(path)
+
+
 def _cache_dir() -> Path | None:
     if not jax.config.jax_enable_compilation_cache:
         return None
@@ -101,9 +116,8 @@ class exported:
             return self(*make_args())
         dynamic, static = eqx.partition(arrays, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dynamic)
-        signature = repr(alias) + _signature(leaves, treedef, static)
-        name = hashlib.sha256((_source_fingerprint() + signature).encode())
-        link = directory / f"{self.fn.__name__}-{name.hexdigest()[:32]}.alias"
+        name = _key(repr(alias) + _signature(leaves, treedef, static))
+        link = directory / f"{self.fn.__name__}-{name}.alias"
         call = self._by_link(directory, link, leaves)
         if call is not None:
             return call(*jax.device_put(leaves, jax.devices()[0]))
@@ -114,9 +128,7 @@ class exported:
         full = jax.tree.leaves(eqx.filter(args, eqx.is_array))
         if key is not None and len(full) == len(leaves) and all(map(operator.is_, full, leaves)):
             with contextlib.suppress(OSError):  # no alias: the next run builds its arguments
-                tmp = link.with_suffix(f".{os.getpid()}.tmp")
-                tmp.write_text(key)
-                tmp.replace(link)
+                _write_whole(link, key)
         return out
 
     def _by_link(self, directory, link, leaves):
@@ -127,9 +139,10 @@ class exported:
             return None
         call = self._calls.get(key)
         if call is None:
-            path = directory / f"{self.fn.__name__}-{key}.jaxexport"
             try:
-                module = export.deserialize(bytearray(path.read_bytes()))
+                module = export.deserialize(
+                    bytearray(self._module_path(directory, key).read_bytes())
+                )
             except Exception:  # noqa: BLE001 - missing or damaged: build the arguments
                 return None
             avals = [(tuple(a.shape), str(a.dtype)) for a in module.in_avals]
@@ -150,8 +163,7 @@ class exported:
             return self.jitted
         dynamic, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dynamic)
-        signature = _signature(leaves, treedef, static)
-        key = hashlib.sha256((_source_fingerprint() + signature).encode()).hexdigest()[:32]
+        key = _key(_signature(leaves, treedef, static))
         call = self._calls.get(key)
         if call is None:
             call = self._load_or_export(directory, key, leaves, treedef, static)
@@ -176,8 +188,11 @@ class exported:
         run.key = key
         return run
 
+    def _module_path(self, directory: Path, key: str) -> Path:
+        return directory / f"{self.fn.__name__}-{key}.jaxexport"
+
     def _load_or_export(self, directory, key, leaves, treedef, static):
-        path = directory / f"{self.fn.__name__}-{key}.jaxexport"
+        path = self._module_path(directory, key)
         try:
             if path.exists():
                 try:
@@ -194,9 +209,7 @@ class exported:
             specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
             module = export.export(jax.jit(flat))(*specs)
             directory.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".{os.getpid()}.tmp")  # processes may export at once
-            tmp.write_bytes(module.serialize())
-            tmp.replace(path)
+            _write_whole(path, module.serialize())
             return jax.jit(module.call)
         except Exception:  # noqa: BLE001 - any export problem means: use plain jit
             return False

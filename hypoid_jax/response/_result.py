@@ -99,7 +99,7 @@ def _point_columns(lam, measures, multipliers, model: Model, parameter: str, gea
     physical = {}
     if gear is not None:
         physical = {k: _np(v)[:n] for k, v in _physical_columns(w_full, measures, gear).items()}
-    measures, multipliers = _rows(measures, n), _np(multipliers)[:n]
+    measures, mu = _rows(measures, n), _np(multipliers)[:n]
     w = w_full[:n]
     cols = {} if parameter == "w" else {parameter: full[:n]}
     nan = np.full_like(w, np.nan)
@@ -110,7 +110,6 @@ def _point_columns(lam, measures, multipliers, model: Model, parameter: str, gea
         cols[name] = _np(getattr(measures, name))
     for name in _PHYSICAL:
         cols[name] = physical.get(name, nan)
-    mu = multipliers
     cols["mu1_re"], cols["mu1_im"] = mu[:, 0].real, mu[:, 0].imag
     cols["mu2_re"], cols["mu2_im"] = mu[:, 1].real, mu[:, 1].imag
     cols["abs_mu_max"] = np.max(np.abs(mu), axis=1)
