@@ -24,11 +24,11 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+import _fresh
 
 SCIPY_JOB = """
 import numpy as np
@@ -38,15 +38,11 @@ y = ref.transient(p, np.array([1.3, 0.0]), 200)
 r = ref.shoot(p, y)
 print(r.converged, r.s)
 """
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = _fresh.ROOT
 
 
 def timed(cmd, env=None, cwd=None) -> float:
-    t = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
-    if done.returncode != 0:
-        raise SystemExit(f"{cmd} failed: {done.stderr[-2000:]}")
-    return time.perf_counter() - t
+    return _fresh.timed(cmd, env, cwd)[0]
 
 
 def row(name, xs) -> None:

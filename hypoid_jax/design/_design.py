@@ -28,8 +28,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from ..continuation import FOLD, PEAK, Branch, Continuation, busy
+from ..engine import exported
 from ..model import GearParameters, MdofModel, SupportedGear
 from ..response import FrequencyResponse, frequency_response
 from ._results import DesignSensitivity, FoldGradient, SensitivityError
@@ -42,8 +44,43 @@ from ._sensitivity import (
     peak_sensitivity,
 )
 
-_peak_jit = eqx.filter_jit(peak_sensitivity)
-_fold_jit = eqx.filter_jit(fold_sensitivity)
+
+def _flat_numbers(result: PeakSensitivity | FoldSensitivity) -> dict:
+    """A sensitivity as a flat dict of arrays (gradient pytrees raveled), the structure the
+    export cache keeps."""
+    return {
+        f.name: ravel_pytree(v)[0] if isinstance(v, GearParameters | SupportedGear) else v
+        for f in dataclasses.fields(result)
+        for v in (getattr(result, f.name),)
+    }
+
+
+def _peak_numbers(*args) -> dict:
+    return _flat_numbers(peak_sensitivity(*args))
+
+
+def _fold_numbers(*args) -> dict:
+    return _flat_numbers(fold_sensitivity(*args))
+
+
+# Export-cached (the module files are named after these functions): the peak's second-order
+# program takes ~10 s to trace (forward-over-forward through the event-segmented period),
+# which a later process then skips.
+_peak_exported = exported(_peak_numbers, returns_dict=True)
+_fold_exported = exported(_fold_numbers, returns_dict=True)
+
+
+def _unflat(cls, numbers: dict, system):
+    """The sensitivity `cls` from its flat numbers (gradients in the pytree of `system`)."""
+    unravel = ravel_pytree(system)[1]
+    return cls(
+        **{
+            f.name: unravel(numbers[f.name]) if f.name.startswith("d_") else numbers[f.name]
+            for f in dataclasses.fields(cls)
+        }
+    )
+
+
 _peak_batch_jit = eqx.filter_jit(
     lambda gears, u, n_periods, cont, structure: jax.vmap(
         lambda g, u_: peak_sensitivity(g, u_, n_periods, cont, structure)
@@ -73,11 +110,13 @@ def _traced(cont: Continuation) -> Continuation:
 def _peak(gear, u, n_periods, cont) -> PeakSensitivity:
     # the static structure (which bearing has a clearance element) is read off the concrete
     # values here, outside the compiled function, where they are traced
-    return _peak_jit(gear, u, n_periods, _traced(cont), _structure(gear, None))
+    args = (gear, jnp.asarray(u, dtype=float), n_periods, _traced(cont), _structure(gear, None))
+    return _unflat(PeakSensitivity, _peak_exported(*args), gear)
 
 
 def _fold(gear, u, n_periods, cont) -> FoldSensitivity:
-    return _fold_jit(gear, u, n_periods, _traced(cont), _structure(gear, None))
+    args = (gear, jnp.asarray(u, dtype=float), n_periods, _traced(cont), _structure(gear, None))
+    return _unflat(FoldSensitivity, _fold_exported(*args), gear)
 
 
 def _peak_batch(gears, u, n_periods, cont, structure) -> PeakSensitivity:

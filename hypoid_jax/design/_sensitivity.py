@@ -164,7 +164,6 @@ def peak_sensitivity(
     f_u = jnp.concatenate([g_u, h_z[None, :u_n]], axis=0)
     f_p = jnp.concatenate([g_z[:, u_n:], h_z[None, u_n:]], axis=0)
     du_dp = -jnp.linalg.solve(f_u, f_p)
-    _, amplitude = _parts(z, *args)
     d_amp = a_z[u_n:] + a_z[:u_n] @ du_dp
     b = _gear(gear).half_backlash
     d_b = jax.grad(lambda p_: _gear(unravel(p_)).half_backlash)(p)
