@@ -145,9 +145,7 @@ def off_branch_attractors(response, model, w, period: int) -> tuple[int, int, li
     """(stretches of the sweeps' stable period-N attractors not on the branch, sweep ω̄ with
     attractors of other periods, notes)."""
     ws = np.arange(w[0] + 0.005, w[1] - 0.005, 0.01)
-    up, down = hj.response.sweep(
-        model, ws, direction="both", n_transient=150, n_record=16, p_max=8
-    )
+    up, down = hj.response.sweep(model, ws, direction="both", n_transient=150, n_record=16, p_max=8)
     df = response.to_dataframe()
     lam, amp, stable = df["w"].to_numpy(), df["amplitude"].to_numpy(), df["stable"].to_numpy()
     off, other, notes = 0, 0, []
@@ -271,14 +269,24 @@ def main() -> int:
         f" reference point): {misses / max(compared, 1):.4f}. Wall {wall:.0f} s (default"
         f" curves {fast_s:.0f} s, references {ref_s:.0f} s)."
     )
-    lines = ["# Validation campaign", "", f"`python benchmarks/validate.py --sets {args.sets}"
-             f" --seed {args.seed} --sweep-every {args.sweep_every}`", "", summary, "",
-             "| set | period | ω̄ window | points | missed | extra | misplaced | duplicated |"
-             " uncertified | join | off-branch | notes |", "|" + "---|" * 12]
+    lines = [
+        "# Validation campaign",
+        "",
+        f"`python benchmarks/validate.py --sets {args.sets}"
+        f" --seed {args.seed} --sweep-every {args.sweep_every}`",
+        "",
+        summary,
+        "",
+        "| set | period | ω̄ window | points | missed | extra | misplaced | duplicated |"
+        " uncertified | join | off-branch | notes |",
+        "|" + "---|" * 12,
+    ]
     for r in rows:
         if "error" in r:
-            lines.append(f"| {r['set']} | {r['period']} | {r['w'][0]:.3f}–{r['w'][1]:.3f} |"
-                         f" | | | | | | | | {r['error']} |")
+            lines.append(
+                f"| {r['set']} | {r['period']} | {r['w'][0]:.3f}–{r['w'][1]:.3f} |"
+                f" | | | | | | | | {r['error']} |"
+            )
             continue
         notes = "; ".join(r["details"][:4]) + (" ..." if len(r["details"]) > 4 else "")
         lines.append(

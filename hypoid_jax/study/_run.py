@@ -46,7 +46,10 @@ _WORKER_ENV = {
     # would be the one line on the terminal after kill -9 (the OS frees them anyway)
     "PYTHONWARNINGS": "ignore::UserWarning:multiprocessing.resource_tracker",
 }
-_XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+# One XLA thread per worker. Only "--" words are flags: XLA stops reading XLA_FLAGS at the
+# first word without them, so a stray word here would drop the package's own options that
+# follow it (they made every worker's curve ~2.5x slower until 2026-12-25).
+_XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false"
 
 
 def fingerprint(study: Study, chunk_size: int) -> str:
@@ -119,7 +122,7 @@ def _worker_environment():
     saved = {k: os.environ.get(k) for k in [*_WORKER_ENV, "XLA_FLAGS"]}
     os.environ.update({k: os.environ.get(k, v) for k, v in _WORKER_ENV.items()})
     flags = os.environ.get("XLA_FLAGS", "")
-    if "intra_op_parallelism_threads" not in flags:
+    if "xla_cpu_multi_thread_eigen" not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} {_XLA_ONE_THREAD}".strip()
     try:
         yield
