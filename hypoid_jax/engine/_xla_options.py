@@ -32,20 +32,23 @@ _EXTRA = "--xla_backend_extra_options="
 def with_options(flags: str) -> str:
     """XLA_FLAGS with the package's options added, except those it names already.
 
+    They go first: XLA stops reading XLA_FLAGS at the first word that does not start with
+    "--", so options after a stray word would be silently dropped.
     `xla_backend_extra_options` is one flag holding a comma-separated map: its entries join
-    an existing one rather than adding a second flag, which would replace the first.
+    an existing one (moved to the front) rather than adding a second flag, which would
+    replace the first.
     """
     words = flags.split()
-    words += [f"--{name}={value}" for name, value in FLAGS.items() if name not in flags]
+    own = [f"--{name}={value}" for name, value in FLAGS.items() if name not in flags]
     entries = ",".join(f"{k}={v}" for k, v in EXTRA_OPTIONS.items() if k not in flags)
     if entries:
-        for i, word in enumerate(words):
-            if word.startswith(_EXTRA):
-                words[i] = f"{word},{entries}" if word != _EXTRA else word + entries
-                break
+        extra = next((word for word in words if word.startswith(_EXTRA)), None)
+        if extra is None:
+            own.append(_EXTRA + entries)
         else:
-            words.append(_EXTRA + entries)
-    return " ".join(words)
+            words.remove(extra)
+            own.append(f"{extra},{entries}" if extra != _EXTRA else extra + entries)
+    return " ".join(own + words)
 
 
 def apply() -> bool:

@@ -123,7 +123,7 @@ def _worker_environment():
     os.environ.update({k: os.environ.get(k, v) for k, v in _WORKER_ENV.items()})
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_multi_thread_eigen" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} {_XLA_ONE_THREAD}".strip()
+        os.environ["XLA_FLAGS"] = f"{_XLA_ONE_THREAD} {flags}".strip()
     try:
         yield
     finally:

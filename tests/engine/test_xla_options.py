@@ -14,15 +14,24 @@ ENTRIES = ",".join(f"{k}={v}" for k, v in xo.EXTRA_OPTIONS.items())
 def test_the_options_join_existing_flags():
     assert xo.with_options("") == f"{OWN} --xla_backend_extra_options={ENTRIES}"
     assert xo.with_options("--xla_force_host_platform_device_count=2") == (
-        f"--xla_force_host_platform_device_count=2 {OWN} --xla_backend_extra_options={ENTRIES}"
+        f"{OWN} --xla_backend_extra_options={ENTRIES} --xla_force_host_platform_device_count=2"
     )
     # one map flag: a second --xla_backend_extra_options would replace the user's entries
-    assert xo.with_options("--xla_backend_extra_options=a=1 --other=3") == (
-        f"--xla_backend_extra_options=a=1,{ENTRIES} --other=3 {OWN}"
+    assert xo.with_options("--other=3 --xla_backend_extra_options=a=1") == (
+        f"{OWN} --xla_backend_extra_options=a=1,{ENTRIES} --other=3"
     )
     assert xo.with_options("--xla_backend_extra_options=") == (
-        f"--xla_backend_extra_options={ENTRIES} {OWN}"
+        f"{OWN} --xla_backend_extra_options={ENTRIES}"
     )
+
+
+def test_the_options_come_before_a_stray_word():
+    # XLA stops reading XLA_FLAGS at a word without "--": what follows it is dropped (the
+    # study workers lost the options this way until 2026-12-25)
+    joined = xo.with_options("--a=1 stray --b=2").split()
+    assert joined.index("stray") == len(joined) - 2
+    assert all(word.startswith("--") for word in joined[: joined.index("stray")])
+    assert len(joined) == 2 + len(xo.FLAGS) + 2
 
 
 def test_options_the_user_set_are_kept():

@@ -9,6 +9,7 @@ continuation settings), so the vmapped continuation compiles once for the whole 
 import dataclasses
 import json
 import math
+import os
 import textwrap
 
 import equinox as eqx
@@ -445,3 +446,16 @@ def test_killed_cli_study_resumes(reference, tmp_path):
     pd.testing.assert_frame_equal(resumed.summary[cols], uninterrupted.summary[cols])
     for i in range(3):
         _same_branch(resumed.branch(i), uninterrupted.branch(i), atol=1e-12)
+
+
+def test_worker_flags_are_all_flags(monkeypatch):
+    # a word without "--" in XLA_FLAGS ends XLA's reading of it: the package's options,
+    # added in each worker after these, would be dropped (2.5x slower curves until 2026-12-25)
+    from hypoid_jax.study._run import _worker_environment
+
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
+    with _worker_environment():
+        words = os.environ["XLA_FLAGS"].split()
+    assert "--xla_cpu_multi_thread_eigen=false" in words
+    assert all(word.startswith("--") for word in words)
+    assert os.environ["XLA_FLAGS"] == "--xla_force_host_platform_device_count=1"
