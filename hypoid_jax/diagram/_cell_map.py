@@ -20,7 +20,7 @@ grid) ends on is not followed up.
 
 Cost: n² one-period maps per ω̄ (about 25 ms for 32 × 32 on one CPU core: evaluated in
 small vmapped batches, since a batch runs as long as its slowest member) and one shot per
-short cycle.
+short cycle. The diagram runs the frequencies in threads, one per core.
 """
 
 from __future__ import annotations

@@ -40,6 +40,7 @@ from ..engine import RESULTS, Integrator, lyapunov_exponents, period_map
 from ..model import MdofModel, Model, coordinate_names, mesh_coordinate, mesh_velocity
 from ..response import Sweep, sweep
 from ._quasi_periodic import LAMBDA_ZERO, MIN_POINTS, invariant_curve, is_quasi_periodic
+from ._threads import thread_map
 
 LABELS = ("periodic", "chaotic", "quasi_periodic", "unresolved")
 
@@ -310,15 +311,17 @@ def _curve_batch(model, ws, y0s, n_record: int, integrator):
 def _batched(function, ws: np.ndarray, ys: np.ndarray, b: int, *args):
     """function(ω̄ batch, state batch, *args) over batches of b rows (the last one padded
     by repeating its last row: one compilation), each output cut to the rows given and
-    concatenated; None for no rows."""
-    parts = []
-    for i in range(0, ws.size, b):
+    concatenated; None for no rows. The batches run in threads, one per CPU core."""
+
+    def batch(i):
         wb, yb = ws[i : i + b], ys[i : i + b]
         pad = b - wb.size
         wb = np.concatenate([wb, np.repeat(wb[-1:], pad)])
         yb = np.concatenate([yb, np.repeat(yb[-1:], pad, axis=0)])
         out = function(jnp.asarray(wb), jnp.asarray(yb), *args)
-        parts.append([np.asarray(o)[: b - pad] for o in out])
+        return [np.asarray(o)[: b - pad] for o in out]
+
+    parts = thread_map(batch, range(0, ws.size, b))
     return [np.concatenate(p) for p in zip(*parts, strict=True)] if parts else None
 
 
@@ -338,24 +341,17 @@ def lyapunov_scan(
     rows = _scan_rows(up, down, scan.every)
     ws = np.array([r[0] for r in rows])
     y0s = np.array([r[3] for r in rows])
-    k, b = len(rows), scan.batch
-    exps, halves, sums, oks = [], [], [], []
-    for i in range(0, k, b):
-        wb, yb = ws[i : i + b], y0s[i : i + b]
-        pad = b - wb.size
-        wb = np.concatenate([wb, np.repeat(wb[-1:], pad)])
-        yb = np.concatenate([yb, np.repeat(yb[-1:], pad, axis=0)])
-        e, h, s, ok = _lyapunov_batch(
-            model, jnp.asarray(wb), jnp.asarray(yb), scan.n_periods, scan.n_transient, integrator
-        )
-        n = b - pad
-        exps.append(np.asarray(e)[:n])
-        halves.append(np.asarray(h)[:n])
-        sums.append(np.asarray(s)[:n])
-        oks.append(np.asarray(ok)[:n])
-    exponents = np.concatenate(exps) if exps else np.zeros((0, 2))
-    sum_error = np.concatenate(sums) if sums else np.zeros(0)
-    ok = np.concatenate(oks).astype(bool) if oks else np.zeros(0, bool)
+    out = _batched(
+        lambda wb, yb: _lyapunov_batch(model, wb, yb, scan.n_periods, scan.n_transient, integrator),
+        ws,
+        y0s.reshape(len(rows), 2),
+        scan.batch,
+    )
+    if out is None:
+        exponents, halves, sum_error, ok = np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0)
+    else:
+        exponents, halves, sum_error, ok = out
+    ok = ok.astype(bool)
     period = np.array([r[2] for r in rows], dtype=int)
     labels = tuple(
         _label(int(p), float(e[0]), float(s), bool(o), scan)
@@ -367,7 +363,7 @@ def lyapunov_scan(
         period=period,
         y0=y0s.reshape(-1, 2),
         exponents=exponents,
-        lambda1_half=np.concatenate(halves) if halves else np.zeros(0),
+        lambda1_half=halves,
         sum_error=sum_error,
         ok=ok,
         label=labels,

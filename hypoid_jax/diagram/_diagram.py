@@ -70,6 +70,7 @@ from ._chaos import (
     state_size,
 )
 from ._result import Diagram
+from ._threads import thread_map
 
 CELL_MAP = "cell map"  # Diagram.attractor_search: the (X, X') grid and cell map (one DOF)
 INITIAL_STATES = "initial states"  # ... the initial-state search (n > 1 DOF)
@@ -184,13 +185,21 @@ def bifurcation_diagram(
                 f" frequencies, perturbations up to {isolas.spread:g} × the response's"
                 " half-range per coordinate"
             )
-            for w in ws:
-                raw += state_attractors(model, float(w), isolas, max_period, cont.integrator, scale)
+            for found in thread_map(
+                lambda w: state_attractors(
+                    model, float(w), isolas, max_period, cont.integrator, scale
+                ),
+                ws,
+            ):
+                raw += found
         elif isolas is not None:
             ws = isolas.frequencies(w_min, w_max)
             log(f"isolas: {isolas.grid**2} initial conditions at {ws.size} frequencies")
-            for w in ws:
-                raw += grid_attractors(model, float(w), isolas, max_period, cont.integrator)
+            for found in thread_map(
+                lambda w: grid_attractors(model, float(w), isolas, max_period, cont.integrator),
+                ws,
+            ):
+                raw += found
             if isolas.cells:
                 ws = isolas.cell_frequencies(w_min, w_max)
                 states = [b.points()[:, :2] for b in branches]
@@ -203,11 +212,18 @@ def bifurcation_diagram(
                         for b in boxes
                     )
                 )
-                for w in ws:
+                known = list(raw)
+
+                def cell_maps(w):  # the boxes in turn: a later box knows an earlier's orbits
+                    out = []
                     for box in boxes:
-                        raw += cell_attractors(
-                            model, float(w), isolas, max_period, cont, shooting, raw, box
+                        out += cell_attractors(
+                            model, float(w), isolas, max_period, cont, shooting, known + out, box
                         )
+                    return out
+
+                for found in thread_map(cell_maps, ws):
+                    raw += found
         log(f"  locating {sum(a.periodic for a in raw)} periodic attractors on the branches")
         attractors, new = place_attractors(model, raw, branches, cont, shooting, taken, log)
         if new:
