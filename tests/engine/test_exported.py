@@ -37,13 +37,39 @@ def test_second_process_uses_the_exported_module(tmp_path):
     assert first.shape == second.shape and first.size > 3
     for name in ("w", "amplitude", "x_max", "x_min"):
         np.testing.assert_array_equal(first[name], second[name])
-    # A damaged entry (truncated: a full disk, a killed writer) is exported anew, not used.
-    size = exported[0].stat().st_size
-    exported[0].write_bytes(exported[0].read_bytes()[: size // 3])
-    third = _run(tmp_path / "c", env)
-    assert exported[0].stat().st_size == size
-    for name in ("w", "amplitude", "x_max", "x_min"):
-        np.testing.assert_array_equal(first[name], third[name])
+
+
+def test_a_damaged_entry_is_exported_anew(tmp_path):
+    """A truncated module (a full disk, a killed writer) is exported again, not used: the
+    same code path as a new process's (a new `exported` has nothing in memory)."""
+    import jax
+    import jax.numpy as jnp
+
+    from hypoid_jax.engine import exported
+
+    saved = {
+        k: getattr(jax.config, k)
+        for k in ("jax_enable_compilation_cache", "jax_compilation_cache_dir")
+    }
+    jax.config.update("jax_enable_compilation_cache", True)
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+
+        def halved(x):
+            return 0.5 * x
+
+        x = jnp.arange(3.0)
+        want = exported(halved)(x)
+        [path] = (tmp_path / "exported").glob("halved-*.jaxexport")
+        size = path.stat().st_size
+        path.write_bytes(path.read_bytes()[: size // 3])
+        got = exported(halved)(x)
+        assert path.stat().st_size == size
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(want, 0.5 * np.arange(3.0))
+    finally:
+        for k, v in saved.items():
+            jax.config.update(k, v)
 
 
 def test_a_fresh_and_a_returned_state_share_one_compilation(tmp_path):
