@@ -17,10 +17,19 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
+def cores() -> int:
+    """The CPU cores this process may run on (its affinity mask where the OS has one: a
+    container or `taskset` may allow fewer than the machine has)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def thread_map(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
     """[fn(x) for x in items], in order, in as many threads as there are CPU cores."""
     items = list(items)
-    workers = min(len(items), os.cpu_count() or 1)
+    workers = min(len(items), cores())
     if workers <= 1:
         return [fn(x) for x in items]
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hypoid-jax-diagram")

@@ -6,12 +6,13 @@ import time
 
 import pytest
 
+from hypoid_jax.diagram import _threads
 from hypoid_jax.diagram._threads import thread_map
 
 
 @pytest.fixture(autouse=True)
 def _two_cores(monkeypatch):
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(_threads, "cores", lambda: 2)
 
 
 def test_results_come_in_the_order_of_the_items_whatever_their_timing():
@@ -38,7 +39,11 @@ def test_an_error_stops_the_items_not_started():
     assert len(started) < 10  # not all 50 waited for
 
 
+def test_the_cores_are_those_this_process_may_use():
+    assert 1 <= _threads.cores() <= (os.cpu_count() or 1)
+
+
 def test_one_core_runs_in_this_thread(monkeypatch):
-    monkeypatch.setattr(os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(_threads, "cores", lambda: 1)
     here = threading.get_ident()
     assert thread_map(lambda _: threading.get_ident(), range(3)) == [here] * 3
