@@ -22,7 +22,6 @@ Nothing is asserted; numbers go to stdout.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import tempfile
@@ -58,15 +57,12 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, help="another checkout, timed alternately")
     args = ap.parse_args()
 
-    base = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
-    base.pop("HYPOID_JAX_NO_CACHE", None)
-    base.pop("PYTHONPATH", None)
     trees = {"": ROOT} | ({" (baseline)": args.baseline.resolve()} if args.baseline else {})
     cli = [sys.executable, "-m", "hypoid_jax.cli", "orbit", "--w", str(args.w)]
     with tempfile.TemporaryDirectory() as cache:
 
         def env(tree):  # the tree's code first on the path; cwd is the tree as well
-            return {**base, "XDG_CACHE_HOME": cache, "PYTHONPATH": str(tree)}
+            return _fresh.environment(tree, Path(cache))
 
         times = {f"{what}{tag}": [] for what in ("import", "warm") for tag in trees}
         cold = {tag: timed(cli, env(tree), tree) for tag, tree in trees.items()}
@@ -76,11 +72,10 @@ def main() -> None:
                 times[f"import{tag}"].append(timed(imp, env(tree), tree))
                 times[f"warm{tag}"].append(timed(cli, env(tree), tree))
         off = [timed([*cli, "--no-cache"], env(ROOT), ROOT) for _ in range(args.reps)]
-    scipy_env = {**base, "PYTHONPATH": str(ROOT)}
-    scipy = [
-        timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], scipy_env)
-        for _ in range(args.reps)
-    ]
+        scipy = [
+            timed([sys.executable, "-c", SCIPY_JOB.format(w=args.w)], env(ROOT))
+            for _ in range(args.reps)
+        ]
 
     print(f"hypoid-jax orbit --w {args.w}: wall time of fresh processes")
     for tag in trees:

@@ -107,16 +107,19 @@ def _traced(cont: Continuation) -> Continuation:
     return dataclasses.replace(_arrays(cont), integrator=_arrays(cont.integrator))
 
 
-def _peak(gear, u, n_periods, cont) -> PeakSensitivity:
+def _sensitivity(program, cls, gear, u, n_periods, cont):
     # the static structure (which bearing has a clearance element) is read off the concrete
     # values here, outside the compiled function, where they are traced
     args = (gear, jnp.asarray(u, dtype=float), n_periods, _traced(cont), _structure(gear, None))
-    return _unflat(PeakSensitivity, _peak_exported(*args), gear)
+    return _unflat(cls, program(*args), gear)
+
+
+def _peak(gear, u, n_periods, cont) -> PeakSensitivity:
+    return _sensitivity(_peak_exported, PeakSensitivity, gear, u, n_periods, cont)
 
 
 def _fold(gear, u, n_periods, cont) -> FoldSensitivity:
-    args = (gear, jnp.asarray(u, dtype=float), n_periods, _traced(cont), _structure(gear, None))
-    return _unflat(FoldSensitivity, _fold_exported(*args), gear)
+    return _sensitivity(_fold_exported, FoldSensitivity, gear, u, n_periods, cont)
 
 
 def _peak_batch(gears, u, n_periods, cont, structure) -> PeakSensitivity:

@@ -31,7 +31,7 @@ def test_the_options_come_before_a_stray_word():
     joined = xo.with_options("--a=1 stray --b=2").split()
     assert joined.index("stray") == len(joined) - 2
     assert all(word.startswith("--") for word in joined[: joined.index("stray")])
-    assert len(joined) == 2 + len(xo.FLAGS) + 2
+    assert len(joined) == 3 + len(xo.FLAGS) + 1  # the user's 3 words, ours, the extra map
 
 
 def test_options_the_user_set_are_kept():
