@@ -36,7 +36,13 @@ from ..engine import Measures
 FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK, REJOIN = (
     range(8)
 )
-N_KINDS = 8
+N_KINDS = 8  # the loop's test functions
+# Grazings at an interior (not the global) extremum of X, at the drive flank or the back
+# flank: no test function of the loop; found on the host where the number of contact
+# switches changes (`_interior_grazing`).
+INTERIOR_GRAZING_LOSS, INTERIOR_GRAZING_BACK = 8, 9
+INTERIOR_GRAZINGS = (INTERIOR_GRAZING_LOSS, INTERIOR_GRAZING_BACK)
+GRAZINGS = (GRAZING_LOSS, GRAZING_BACK, *INTERIOR_GRAZINGS)
 KIND_NAMES = (
     "fold",
     "period_doubling",
@@ -46,8 +52,15 @@ KIND_NAMES = (
     "grazing",
     "peak",
     "rejoin",
+    "grazing",
+    "grazing",
 )
-GRAZING_SURFACE = {GRAZING_LOSS: "contact_loss", GRAZING_BACK: "back_flank"}
+GRAZING_SURFACE = {
+    GRAZING_LOSS: "contact_loss",
+    GRAZING_BACK: "back_flank",
+    INTERIOR_GRAZING_LOSS: "contact_loss",
+    INTERIOR_GRAZING_BACK: "back_flank",
+}
 # The test functions whose every sign change must be seen and explained: the fold's ω̄-turn,
 # the multipliers' distances to ±1 and to the unit circle, the grazing distances.
 GUARDED = (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK)
@@ -189,7 +202,7 @@ class SpecialPoints(eqx.Module):
 
     Attributes:
         kind: FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK,
-            PEAK, REJOIN (−1 for padding).
+            PEAK, REJOIN, INTERIOR_GRAZING_LOSS, INTERIOR_GRAZING_BACK (−1 for padding).
         index: the branch point after which it lies (bracket [index − 1, index]).
         u: [s, λ] of the refined orbit (s = [X(0), X'(0)], or [q(0), q'(0)]).
         multipliers: its Floquet multipliers.

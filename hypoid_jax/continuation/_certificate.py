@@ -17,16 +17,18 @@ point is checked here, on the host, from what the loop stored:
     period doubling  a real multiplier at −1;
     Neimark–Sacker   a complex pair on the unit circle;
     branch point     a real multiplier at +1 off a fold (det(Φ − I) = 0, t_λ ≠ 0);
-    grazing          x_min at +1 (contact loss) or −1 (back flank);
+    grazing          x_min at +1 (contact loss) or −1 (back flank); at an interior extremum
+                     (`_interior_grazing`): located between orbits whose switch counts
+                     differ, to a λ-width (its precision) within AT_GRAZING;
     peak             dA/dη at 0 (no multiplier condition).
   and the test function at the point is near zero relative to its values at the bracket
   ends (a jump across the bracket leaves it at the size of those values).
 
 A point that fails its condition while a grazing lies in its bracket (x_min on the two sides
-of ±1 at the bracket ends) is a transition induced by the grazing: its test function changes
-sign across the grazing, not through zero (the multipliers jump there). If it sits on the
-refined grazing (to AT_GRAZING) it is certified as that, `grazing_induced`, at the grazing's
-location; if not, it is not certified.
+of ±1 at the bracket ends, or a flank's switch count changing between them) is a transition
+induced by the grazing: its test function changes sign across the grazing, not through zero
+(the multipliers jump there). If it sits on the refined grazing (to AT_GRAZING) it is
+certified as that, `grazing_induced`, at the grazing's location; if not, it is not certified.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ from ._bifurcation import (
     FOLD,
     GRAZING_BACK,
     GRAZING_LOSS,
+    GRAZINGS,
+    INTERIOR_GRAZINGS,
     KIND_NAMES,
     NEIMARK_SACKER,
     PEAK,
@@ -127,12 +131,20 @@ def _at_grazing(sp: SpecialPoints, i: int, x_min: float) -> bool:
     kinds, index = np.asarray(sp.kind), np.asarray(sp.index)
     lam = np.asarray(sp.u)[:, -1]
     k = int(sp.n)
-    same = (index[:k] == index[i]) & np.isin(kinds[:k], (GRAZING_LOSS, GRAZING_BACK))
+    same = (index[:k] == index[i]) & np.isin(kinds[:k], GRAZINGS)
     return bool(np.any(np.abs(lam[:k][same] - lam[i]) <= AT_GRAZING))
 
 
-def _grazing_between(x_a: float, x_b: float) -> bool:
+def grazing_between(x_a: float, x_b: float) -> bool:
+    """Whether x_min passes a contact surface (±1) between two orbits (a global grazing)."""
     return any(np.sign(x_a - c) * np.sign(x_b - c) < 0 for c in (1.0, -1.0))
+
+
+def switches_change(branch: Branch, a: int, b: int) -> bool:
+    """Whether a flank's contact switch count differs between points a and b."""
+    counts = np.asarray(branch.measures.switches)
+    counted = (counts[a] >= 0).all() and (counts[b] >= 0).all()
+    return bool(counted and (counts[a] != counts[b]).any())
 
 
 def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificates:
@@ -165,10 +177,11 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
             position = float(t[a] @ (u_c - u[a]) / (t[a] @ chord)) if t[a] @ chord else np.nan
             if not on_chord(u_c, u[a], u[b], t[a], t[b]):
                 placed.append("the point lies off its bracket")
-            grazing = _grazing_between(float(x_min_b[a]), float(x_min_b[b]))
+            grazing = grazing_between(float(x_min_b[a]), float(x_min_b[b]))
+            grazing = grazing or switches_change(branch, a, b)
             # (At a branch point two branches cross and the corrector is singular: its
             # refinement is only as good as the multiplier condition checked below.)
-            if kind not in (PEAK, REJOIN, BRANCH_POINT):
+            if kind not in (PEAK, REJOIN, BRANCH_POINT, *INTERIOR_GRAZINGS):
                 ends = [
                     test_value(kind, mu_b[j], float(x_min_b[j]), float(t[j, 2])) for j in (a, b)
                 ]
@@ -182,8 +195,18 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
                     )
         else:
             placed.append("no bracket on the branch")
-        condition = condition_value(kind, mu_c, x_min)
-        if kind not in (PEAK, REJOIN) and not condition <= CONDITION_TOL:
+        if kind in INTERIOR_GRAZINGS:
+            condition = float(sp.precision[i])
+            if not condition <= AT_GRAZING:
+                placed.append(
+                    f"located to {condition:.1e} in λ only (not within {AT_GRAZING:.0e}): a"
+                    " finer run of its bracket stopped seeing the switch count change"
+                )
+            if not grazing:
+                placed.append("no switch count change in its bracket")
+        else:
+            condition = condition_value(kind, mu_c, x_min)
+        if kind not in (PEAK, REJOIN, *INTERIOR_GRAZINGS) and not condition <= CONDITION_TOL:
             condition_failed = True
             smooth.append(_contradiction(kind, mu_c, x_min))
         induced = grazing and condition_failed and kind in (FOLD, PERIOD_DOUBLING, BRANCH_POINT)

@@ -15,15 +15,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..engine import exported, find_orbit
+from ..engine import exported, find_orbit, period_map
 from ..model import linear_state
 from ._branch import special_points
 from ._loop import advance, init
+from ._settings import set_parameter
 
 compiled_find_orbit = eqx.filter_jit(find_orbit)
 compiled_init = eqx.filter_jit(init)
 compiled_advance = exported(advance)
 compiled_special_points = eqx.filter_jit(special_points)
+compiled_period_map = eqx.filter_jit(period_map)
+
+
+def shooting_residual(branch, u, cont) -> float:
+    """max |G(u)| = max |y(nT; s, λ) − s| on `branch`'s problem (a host-side check; its
+    compilation is paid only where it is called)."""
+    model = set_parameter(branch.model, branch.parameter, u[-1])
+    s = jnp.asarray(u[:-1])
+    flow = compiled_period_map(model, s, branch.n_periods, cont.integrator)
+    return float(jnp.max(jnp.abs(flow.y - s)))
 
 
 def linear_start(model, cont, steps: int, direction: float):
@@ -42,10 +53,12 @@ def init_linear(model, cont, direction):
     return init(model, linear_state(model), 1, cont, direction)
 
 
+@eqx.filter_jit
 def normalised(state):
     """The state with plain (not weakly typed) array leaves, as a reloaded one has, so that
-    fresh and resumed runs share one compilation of `advance`."""
-    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)), state)
+    fresh and resumed runs share one compilation of `advance`. (Compiled: a transfer of
+    each leaf to the host and back took 8 ms a call; this 0.7 ms, a first call 60–80 ms.)"""
+    return jax.tree.map(lambda x: jnp.asarray(x, dtype=x.dtype), state)
 
 
 def state_shape(model, cont, n_periods):

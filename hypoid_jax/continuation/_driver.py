@@ -23,6 +23,7 @@ from ._both_ends import continue_from_both_ends
 from ._branch import Branch
 from ._certificate import Certificates, unique
 from ._checkpoint import fingerprint, load, save
+from ._interior_grazing import add_interior_grazings
 from ._joining import select_special
 from ._progress import Progress
 from ._retry import fill_gaps, recertify
@@ -114,5 +115,6 @@ def run_continuation(
     special = _compiled.compiled_special_points(branch, cont)
     special = select_special(special, unique(special))
     special, _ = fill_gaps(branch, special, cont, _compiled)
+    special = add_interior_grazings(branch, special, cont, _compiled)
     special, certificates = recertify(branch, special, cont, _compiled)
     return branch, special, certificates

@@ -23,7 +23,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._bifurcation import BRANCH_POINT, FOLD, GUARDED, KIND_NAMES, REJOIN, SpecialPoints
+from ._bifurcation import (
+    BRANCH_POINT,
+    FOLD,
+    GUARDED,
+    INTERIOR_GRAZINGS,
+    KIND_NAMES,
+    REJOIN,
+    SpecialPoints,
+)
 from ._branch import Branch
 from ._certificate import Certificates, certify, test_value
 from ._settings import Continuation, set_parameter
@@ -33,15 +41,25 @@ MAX_EVALUATIONS = 600  # per re-continued bracket
 _CHUNK = 64
 
 
-def _rerun(branch: Branch, index: int, cont: Continuation, compiled) -> Branch | None:
-    """The branch re-continued with fine steps from point index − 1 past point index."""
+def rerun(
+    branch: Branch,
+    index: int,
+    cont: Continuation,
+    compiled,
+    substeps: int = SUBSTEPS,
+    chunk: int = _CHUNK,
+    until=None,
+) -> Branch | None:
+    """The branch re-continued with steps of a `substeps`th of the bracket from point
+    index − 1 past point index (in chunks of `chunk` evaluations; sooner where
+    `until(fine branch)` holds after a chunk)."""
     a, b = index - 1, index
     u, t = np.asarray(branch.u), np.asarray(branch.tangent)
     chord = u[b] - u[a]
     length = float(np.linalg.norm(chord))
     if not length > 0:
         return None
-    ds = length / SUBSTEPS
+    ds = length / substeps
     fine = dataclasses.replace(
         cont,
         ds=jnp.asarray(ds),
@@ -57,15 +75,17 @@ def _rerun(branch: Branch, index: int, cont: Continuation, compiled) -> Branch |
     goal = float(t[a] @ chord) + 0.25 * length
     used = 0
     while not bool(state.done) and used < MAX_EVALUATIONS:
-        state = compiled.compiled_advance(state, fine, jax.device_put(np.int64(_CHUNK)))
-        used += _CHUNK
+        state = compiled.compiled_advance(state, fine, jax.device_put(np.int64(chunk)))
+        used += chunk
         n = int(state.branch.n)
         if n >= 2 and float(t[a] @ (np.asarray(state.branch.u[n - 1]) - u[a])) > goal:
+            break
+        if until is not None and until(state.branch):
             break
     return state.branch
 
 
-def _rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) -> SpecialPoints:
+def special_rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) -> SpecialPoints:
     """A SpecialPoints (padded as `sp`) of the given rows: (source, its row, index to give)."""
     rows = rows[: sp.kind.shape[0]]
     leaves, treedef = jax.tree.flatten(sp)
@@ -90,7 +110,7 @@ def _rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) -> Spec
 def _refined_in_bracket(branch: Branch, index: int, kind: int, cont, compiled) -> list:
     """(source, row) of the certified special points of `kind` that a finer run refines
     inside the bracket [index − 1, index] of the branch."""
-    fine = _rerun(branch, index, cont, compiled)
+    fine = rerun(branch, index, cont, compiled)
     if fine is None:
         return []
     fine_cert = certify(fine, fine.special)
@@ -117,7 +137,9 @@ def recertify(
     rows, notes = [], {}
     for i in range(k):
         kind, index = int(special.kind[i]), int(special.index[i])
-        retry = not certificates.certified[i] and kind != REJOIN and 1 <= index < int(branch.n)
+        # (an interior grazing's re-examination is its location itself: `_interior_grazing`)
+        retry = not certificates.certified[i] and kind not in (REJOIN, *INTERIOR_GRAZINGS)
+        retry = retry and 1 <= index < int(branch.n)
         if not retry:
             rows.append((special, i, index))
             continue
@@ -130,7 +152,7 @@ def recertify(
                 f"re-continued with {SUBSTEPS} steps per bracket: no certified"
                 f" {KIND_NAMES[kind]} found in the bracket"
             )
-    special = _rows(special, rows)
+    special = special_rows(special, rows)
     certificates = certify(branch, special)
     reasons = list(certificates.reason)
     for row, note in notes.items():
@@ -179,4 +201,4 @@ def fill_gaps(branch: Branch, special: SpecialPoints, cont: Continuation, compil
         if not found:
             left.append((index, kind))
     rows.sort(key=lambda row: row[2])
-    return _rows(special, rows), left
+    return special_rows(special, rows), left

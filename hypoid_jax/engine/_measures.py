@@ -9,6 +9,7 @@ from jaxtyping import Array, Complex, Float, Int
 
 from ..model import (
     BACK,
+    DRIVE,
     SEPARATED,
     GearParameters,
     MdofModel,
@@ -41,6 +42,10 @@ class Measures(eqx.Module):
             (noise proxy).
         regime: NO_IMPACT, SINGLE_SIDED (contact loss), DOUBLE_SIDED (back-flank impact), or
             NO_CONTACT (never touches a flank: an unloaded pair floating in the backlash).
+        switches: the mesh's contact switches over the orbit at the drive flank (X = +1)
+            and at the back flank (X = −1) (−1 in padding). They change where any extremum of
+            X, not only the global ones, meets a contact surface: a grazing at an interior
+            extremum, which x_min and x_max do not see.
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
             mean; Fourier integrals over the orbit).
         first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
@@ -63,6 +68,7 @@ class Measures(eqx.Module):
     force_min: Float[Array, ""]
     accel_max: Float[Array, ""]
     regime: Int[Array, ""]
+    switches: Int[Array, " 2"]
     harmonics: Float[Array, " H"]
     first_bin: Complex[Array, ""]
     coordinate_max: Float[Array, " n"]
@@ -79,6 +85,7 @@ class Measures(eqx.Module):
         return cls(
             *(nan,) * 8,
             regime=jnp.full((), -1),
+            switches=jnp.full(2, -1),
             harmonics=jnp.full(N_HARMONICS, jnp.nan),
             first_bin=jnp.full((), jnp.nan, dtype=complex),
             coordinate_max=coordinates,
@@ -105,6 +112,20 @@ def contact_regime(flow: Flow, model: Model | None = None) -> Int[Array, ""]:
     switches = jnp.sum(valid & (regions != initial)) if mdof else flow.n_switches
     floating = (initial == SEPARATED) & (switches == 0)
     return jnp.where(floating, NO_CONTACT, regime)
+
+
+def flank_switches(flow: Flow, model: Model) -> Int[Array, " 2"]:
+    """[switches at the drive flank (X = +1), at the back flank (X = −1)] of a flow: each
+    into or out of that flank's contact (for n degrees of freedom the mesh's, clearance
+    switches left out)."""
+    valid = jnp.arange(flow.switch_region.shape[0]) < flow.n_switches
+    entered, initial = flow.switch_region, flow.initial_region
+    if isinstance(model, MdofModel):
+        entered, initial = mesh_region(model, entered), mesh_region(model, initial)
+    left = jnp.concatenate([initial[None], entered[:-1]])
+    moved = valid & (entered != left)
+    flank = [jnp.sum(moved & ((entered == r) | (left == r))) for r in (DRIVE, BACK)]
+    return jnp.stack(flank)
 
 
 def _along_flow(fn, args):
@@ -180,6 +201,7 @@ def measures_from_flow(
         force_min=stats.force_min,
         accel_max=stats.accel_max,
         regime=contact_regime(flow, model),
+        switches=flank_switches(flow, model),
         harmonics=jnp.concatenate([mean[None], jnp.abs(coefficients)]),
         first_bin=coefficients[0],
         coordinate_max=support[0],

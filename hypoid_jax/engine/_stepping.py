@@ -4,11 +4,11 @@ Events only compare the sign of the exit condition at step ends, so an orbit tha
 through X = ±1 and comes back within one step (near grazing) would go unseen and the period
 map would jump. This controller wraps diffrax's PID controller and caps each proposed step
 with a local quadratic model of the distance to the region boundary, g(θ + h) ≈ g + g' h +
-g'' h²/2: if the model dips to the surface and back, the step ends at its predicted bottom
-(so the sign change is seen); if it reaches the surface once, the step may overshoot it by
-half; if it predicts a minimum well below the current distance, the step ends at the
-predicted bottom so that the model is re-made closer to it; otherwise only the PID proposal
-and `dtmax` apply.
+g'' h²/2: if the model dips to the surface and back, the step ends at its predicted entry
+(there the sign change is seen, or the next model, made closer, sees the dip); if it reaches
+the surface once, the step may overshoot it by half; if it predicts a minimum well below the
+current distance, the step ends at the predicted bottom so that the model is re-made closer
+to it; otherwise only the PID proposal and `dtmax` apply.
 """
 
 import equinox as eqx
@@ -56,7 +56,11 @@ def safe_step(t, y, args):
     # (a shallow dip through the surface is then seen however the steps fell before it).
     approaching = (g1 < 0) & (g2 > 0) & (g - g1**2 / (2.0 * safe_g2) < _APPROACH * g)
     cap = jnp.where(approaching, vertex, jnp.inf)
-    return jnp.where(n_positive == 2, vertex, jnp.where(n_positive == 1, 1.5 * first, cap))
+    # Two roots (a dip through the surface and back): step to the predicted entry, not to
+    # the bottom. A model made far from a shallow dip misjudges it; from its vertex a step
+    # ended past the dip's exit (reference set at ω̄ 0.594392: a back-flank dip 1.9e-4 deep,
+    # 0.039 rad long, unseen); short of the entry, the next model is made close to the dip.
+    return jnp.where(n_positive == 2, first, jnp.where(n_positive == 1, 1.5 * first, cap))
 
 
 class GrazingSafeController(AbstractAdaptiveStepSizeController):

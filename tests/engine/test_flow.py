@@ -206,3 +206,20 @@ def test_very_shallow_grazing_dip_is_detected(depth):
     # costs digits of Φ as the dip gets shallower: measured 3.2e-13/√depth at all three
     # depths (1.8e-10, 1.0e-9, 3.2e-9), so the bound is that law with a factor 3 to spare.
     assert rel_err(phi, want.monodromy) < 1e-12 / np.sqrt(depth)
+
+
+def test_back_flank_dip_is_seen_with_the_default_tolerances():
+    """A back-flank dip 1.9e-4 deep and 0.039 rad long, on an orbit of the reference set's
+    frequency-response curve (ω̄ 0.594392, next to its back-flank grazing), that the default
+    step control stepped over: its two-root cap stepped to the quadratic model's bottom,
+    made far from the dip, and that step ended past the dip's exit (2 switches, the end
+    state off by 1.4e-5). The default integrator must see the dip as the SciPy reference
+    does."""
+    model = reference_model(0.5943924725942021)
+    y0 = [-0.391899312211871, 0.7928002448828413]
+    want = ref.period_map(to_ref(model), y0, max_step=0.05)
+    flow = hj.period_map(model, jnp.asarray(y0))
+    assert want.n_switches == 4
+    assert int(flow.n_switches) == 4
+    assert int(np.sum(np.asarray(flow.switch_region)[:4] == -1)) == 1  # into back contact
+    np.testing.assert_allclose(flow.y, want.y, rtol=0, atol=1e-8)

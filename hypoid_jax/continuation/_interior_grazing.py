@@ -1,0 +1,173 @@
+"""Grazings at interior extrema of X, found where the number of contact switches changes.
+
+The loop's grazing test functions, x_min ∓ 1, see where the *global* minimum of X meets a
+contact surface. A local extremum that is not the global one can meet a surface too: a
+separation (or back-contact) interval opens or closes inside the orbit, the multipliers
+jump (a square-root law), and a fold's or period doubling's test function may jump across
+it instead of crossing zero (a corner of the branch: campaign set 103). What changes there
+is the number of contact switches per orbit at that flank (`Measures.switches`).
+
+A bracket of the branch across which that number changes with no global grazing in it or
+next to it (x_min on one side of ±1 at both ends, and farther than NEAR_GRAZING from it) is
+re-continued with fine steps (`_retry.rerun`), again inside the sub-bracket where the count
+changes, until that sub-bracket is shorter than TOL in every component of u; its end with
+more switches (the orbit that touches) is listed as the grazing, of the flank whose count
+changed, with `precision` the sub-bracket's λ-width. Its certificate (`_certificate`): that
+width within AT_GRAZING, the counts differing across it; the extremum's value at the surface
+is not computed (the count's change inside that width is the evidence). Where a finer run
+stops seeing the change (at a sharp corner of the branch), the grazing is listed from the
+last sub-bracket that did see it, and fails its certificate on that width. One degree of
+freedom only.
+
+A fold, period doubling or branch point of the same bracket whose certificate failed, and
+whose test function changes sign across the located sub-bracket too, is a transition
+induced by the grazing: it is moved onto the grazing (`certify` then certifies it there as
+grazing-induced).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from ._bifurcation import (
+    BRANCH_POINT,
+    FOLD,
+    INTERIOR_GRAZING_BACK,
+    INTERIOR_GRAZING_LOSS,
+    PERIOD_DOUBLING,
+    SpecialPoints,
+)
+from ._branch import Branch
+from ._certificate import (
+    AT_GRAZING,
+    NEAR_GRAZING,
+    certify,
+    grazing_between,
+    switches_change,
+    test_value,
+)
+from ._retry import rerun, special_rows
+
+TOL = 1e-7  # located sub-bracket, max |Δu| (λ included): AT_GRAZING / 10
+MAX_LEVELS = 10  # nested re-continuations, each shortening the bracket ~SUBSTEPS×
+# Steps per level and evaluations per chunk (measured on the reference curve's interior
+# grazing, located in 0.29 s at 8 and 4, 0.22 s at 16 and 8, 0.17 s at 16 and 16, 0.15 s at
+# 32 and 32: the levels' fixed costs dominate).
+SUBSTEPS, CHUNK = 32, 32
+_TRANSITIONS = (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
+
+
+def _switches(branch: Branch) -> np.ndarray:
+    return np.asarray(branch.measures.switches)[: int(branch.n)]
+
+
+def unexplained_switch_changes(branch: Branch) -> list[int]:
+    """Indices j of the brackets [j − 1, j] across which a flank's switch count changes while
+    x_min does not cross ±1 (one degree of freedom; none otherwise)."""
+    if branch.u.shape[-1] != 3:
+        return []
+    x_min = np.asarray(branch.measures.x_min)[: int(branch.n)]
+    # (an orbit this close to touching with its global minimum may dip below the event
+    # tolerance, unseen by the switches: there a count change belongs to x_min's grazing)
+    near = np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < NEAR_GRAZING
+    return [
+        j
+        for j in range(1, int(branch.n))
+        if switches_change(branch, j - 1, j)
+        and not grazing_between(float(x_min[j - 1]), float(x_min[j]))
+        and not (near[j - 1] or near[j])
+    ]
+
+
+def _sub_bracket(fine: Branch, start: np.ndarray, along: np.ndarray, span: float):
+    """The first j of the fine run, inside the parent bracket, where the switch counts
+    change (None if they do not)."""
+    counts, u = _switches(fine), np.asarray(fine.u)
+    for j in range(1, int(fine.n)):
+        inside = along @ (u[j - 1] - start) <= span * (1 + 1e-9) + 1e-12
+        if inside and (counts[j] != counts[j - 1]).any():
+            return j
+    return None
+
+
+def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
+    """(branch, j): the shortest sub-bracket [j − 1, j] found inside which the switch counts
+    of bracket [index − 1, index] change: shorter than TOL, unless a finer run stops seeing
+    the change (at a sharp corner of the branch its corrector can land on the other leg),
+    where it is the last one that did (its width is then the grazing's precision)."""
+    for _ in range(MAX_LEVELS):
+        u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+        if np.max(np.abs(u[index] - u[index - 1])) <= TOL:
+            break
+        start, along = u[index - 1], t[index - 1]
+        span = float(along @ (u[index] - start))
+
+        def seen(fine, start=start, along=along, span=span):
+            return _sub_bracket(fine, start, along, span) is not None
+
+        fine = rerun(branch, index, cont, compiled, SUBSTEPS, CHUNK, until=seen)
+        j = None if fine is None else _sub_bracket(fine, start, along, span)
+        if j is None:
+            break
+        branch, index = fine, j
+    return branch, index
+
+
+def _touching(fine: Branch, j: int) -> tuple[int, int]:
+    """(the end of sub-bracket j with more switches, the kind of the grazing there)."""
+    counts = _switches(fine)
+    more = j if counts[j].sum() > counts[j - 1].sum() else j - 1
+    other = j - 1 if more == j else j
+    back = counts[more][1] != counts[other][1]
+    return more, INTERIOR_GRAZING_BACK if back else INTERIOR_GRAZING_LOSS
+
+
+def _row(fine: Branch, i: int, kind: int, values: dict) -> SpecialPoints:
+    """A one-row SpecialPoints of point i of a fine branch, of `kind`, with `values` (the
+    fields a branch point does not have: precision, test_value, residual)."""
+    values = dict(values, kind=kind, index=i, converged=True)
+    values.update(u=np.asarray(fine.u)[i], multipliers=np.asarray(fine.multipliers)[i])
+    sp = fine.special
+    fields = {k: np.asarray(getattr(sp, k))[:1].copy() for k in values}
+    for k, v in values.items():
+        fields[k][0] = v
+    measures = jax.tree.map(lambda a: np.asarray(a)[i : i + 1], fine.measures)
+    return dataclasses.replace(sp, **fields, measures=measures, n=np.asarray(1))
+
+
+def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled):
+    """The special points with every interior grazing of the branch added (in branch order),
+    and the transitions it induces moved onto it. `compiled` is the module of compiled entry
+    points."""
+    brackets = unexplained_switch_changes(branch)
+    if not brackets:
+        return special
+    k = int(special.n)
+    certificates = certify(branch, special)
+    rows = [(special, i, int(special.index[i])) for i in range(k)]
+    for index in brackets:
+        fine, j = locate(branch, index, cont, compiled)
+        more, kind = _touching(fine, j)
+        u = np.asarray(fine.u)
+        precision = float(abs(u[j, -1] - u[j - 1, -1]))
+        residual = compiled.shooting_residual(fine, u[more], cont)
+        values = dict(precision=precision, test_value=np.nan, residual=residual)
+        grazing = _row(fine, more, kind, values)
+        rows.append((grazing, 0, index))
+        t_lam = np.asarray(fine.tangent)[:, -1]
+        mu, x_min = np.asarray(fine.multipliers), np.asarray(fine.measures.x_min)
+        for r, (source, i, at) in enumerate(rows[:k]):
+            transition = int(source.kind[i])
+            movable = at == index and transition in _TRANSITIONS and precision <= AT_GRAZING
+            if not movable or certificates.certified[i]:
+                continue
+            ends = [test_value(transition, mu[e], float(x_min[e]), t_lam[e]) for e in (j - 1, j)]
+            if np.sign(ends[0]) * np.sign(ends[1]) < 0:  # it changes sign across the grazing
+                value = ends[0] if more == j - 1 else ends[1]
+                values = dict(precision=precision, test_value=value, residual=residual)
+                rows[r] = (_row(fine, more, transition, values), 0, index)
+    rows.sort(key=lambda row: row[2])
+    return special_rows(special, rows)

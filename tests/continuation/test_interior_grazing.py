@@ -1,0 +1,66 @@
+"""A grazing at an interior extremum of X: a second separation interval opens inside the
+contact where a local (not the global) minimum of X reaches +1. x_min's test functions do
+not see it (the global minimum is already below +1); the number of contact switches does.
+
+On the reference set's curve it happens at ω̄ ≈ 0.48420 (the orbit's switches at the drive
+flank go from 2 to 4); the tree before `_interior_grazing` did not list it. Checked against
+independent truth: the SciPy code's switch counts on the two sides, and the dense-sampled
+orbit at the listed point, whose second local minimum sits on the surface.
+"""
+
+import numpy as np
+import pytest
+
+import hypoid_jax as hj
+from hypoid_jax import reference as ref
+
+
+@pytest.fixture(scope="module")
+def curve():
+    return hj.frequency_response(hj.reference_gear(), 0.47, 0.50, progress=False)
+
+
+def _interior(curve):
+    rows = [
+        (i, row)
+        for i, row in enumerate(curve.special_points_table())
+        if row["type"] == "grazing" and row["surface"] == "contact_loss"
+    ]
+    assert len(rows) == 1, rows
+    return rows[0]
+
+
+def test_the_interior_grazing_is_listed_and_certified(curve):
+    i, row = _interior(curve)
+    assert row["certified"], row["reason"]
+    assert abs(row["w"] - 0.48420) < 1e-4
+    assert row["precision"] <= 1e-6
+    # The global minimum is far below the drive flank: no grazing of x_min here.
+    assert float(curve.special.measures.x_min[i]) < 0.9
+
+
+def test_the_switch_counts_change_across_it_as_scipy_counts_them(curve):
+    i, row = _interior(curve)
+    b, j = curve.branch, row["branch_index"]
+    counts = []
+    for k in (j - 1, j):
+        u = np.asarray(b.u[k])
+        model = hj.reference_gear().to_model(float(u[-1]))
+        scipy = ref.period_map(ref.params_of(model), u[:-1], max_step=0.05)
+        counts.append(scipy.n_switches)
+        assert scipy.n_switches == int(np.sum(np.asarray(b.measures.switches[k])))
+    assert sorted(counts) == [2, 4]
+
+
+def test_a_local_minimum_of_the_listed_orbit_touches_the_surface(curve):
+    i, _ = _interior(curve)
+    u = np.asarray(curve.special.u[i])
+    model = hj.reference_gear().to_model(float(u[-1]))
+    n = 40_000  # a sample every 1.6e-4 rad: a minimum's value to ~1e-8
+    x = np.asarray(hj.sampled_period(model, u[:-1], 1, n).samples)[:, 0]
+    around = np.concatenate([x[-1:], x, x[:1]])
+    minima = x[(around[1:-1] <= around[:-2]) & (around[1:-1] <= around[2:])]
+    assert minima.min() < 0.9  # the global minimum, inside the gap
+    touching = minima[minima > 0.99]
+    assert touching.size >= 1
+    assert np.min(np.abs(touching - 1.0)) < 1e-6
