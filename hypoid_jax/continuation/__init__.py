@@ -13,6 +13,7 @@ from ._bifurcation import (
     GRAZING_BACK,
     GRAZING_LOSS,
     GRAZING_SURFACE,
+    INTERIOR_GRAZINGS,
     KIND_NAMES,
     NEIMARK_SACKER,
     PEAK,

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..continuation import (
     GRAZING_SURFACE,
+    INTERIOR_GRAZINGS,
     KIND_NAMES,
     NEIMARK_SACKER,
     Branch,
@@ -57,6 +58,7 @@ COLUMNS = (
 SPECIAL_KEYS = (
     "type",
     "surface",
+    "interior",
     "w",
     "rpm",
     "amplitude",
@@ -290,6 +292,7 @@ class FrequencyResponse:
         kinds = [int(x) for x in _np(sp.kind)[:k]]
         cols["type"] = [KIND_NAMES[x] for x in kinds]
         cols["surface"] = [GRAZING_SURFACE.get(x) for x in kinds]
+        cols["interior"] = [x in INTERIOR_GRAZINGS for x in kinds]
         cols["precision"] = _np(sp.precision)[:k]
         cols["test_value"] = _np(sp.test_value)[:k]
         cols["converged"] = _np(sp.converged)[:k].astype(bool)

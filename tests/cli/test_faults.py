@@ -225,12 +225,15 @@ def test_unloaded_rattle_orbit_matches_the_scipy_code(tmp_path):
     np.testing.assert_allclose(mu, truth.multipliers, atol=1e-7)
 
 
-def test_undamped_orbit_starts_from_the_linear_state_and_matches_the_scipy_code(tmp_path):
+def test_undamped_orbit_matches_the_scipy_code(tmp_path):
+    """(Before the grazing cap's fix its transient from rest left Newton far away and the
+    linear-state start took over; now the transient's Newton converges to the same orbit,
+    so this config no longer reaches that fallback, which no test now exercises.)"""
     path = config(tmp_path, '[gear]\nbase = "reference"\nzeta = 0.0\n')
     code, out, err = run_cli("orbit", "--w", str(W), "--config", path)
     assert code == 0, err
     r = json.loads(out)
-    assert r["result"] == "successful" and r["start"] == "linear"
+    assert r["result"] == "successful" and r["start"] in ("transient", "linear")
     mu = np.array([complex(*m) for m in r["multipliers"]])
     assert abs(np.prod(mu) - 1.0) < 1e-9 and r["stable"] is False  # det Φ = e⁰
     truth = ref.shoot(ref.params_of(load_problem(path).model(W)), np.array(r["s"]))

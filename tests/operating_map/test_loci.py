@@ -29,7 +29,12 @@ def _smooth_special_points(response):
     return [
         (row["type"], row["surface"], row["w"])
         for row in response.special_points_table()
-        if row["type"] in SMOOTH and row["certified"] and not row["grazing_induced"]
+        if row["type"] in SMOOTH
+        and row["certified"]
+        and not row["grazing_induced"]
+        # (a grazing at an interior extremum of X has no locus: x_min's defining system
+        # does not hold it)
+        and not row["interior"]
     ]
 
 
