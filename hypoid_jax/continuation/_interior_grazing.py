@@ -128,7 +128,7 @@ def _touching(fine: Branch, j: int) -> tuple[int, int]:
 def _row(fine: Branch, i: int, kind: int, values: dict) -> SpecialPoints:
     """A one-row SpecialPoints of point i of a fine branch, of `kind`, with `values` (the
     fields a branch point does not have: precision, test_value, residual)."""
-    values = dict(values, kind=kind, index=i, converged=True)
+    values = dict(values, kind=kind, converged=True)  # (its index: the caller's row)
     values.update(u=np.asarray(fine.u)[i], multipliers=np.asarray(fine.multipliers)[i])
     sp = fine.special
     fields = {k: np.asarray(getattr(sp, k))[:1].copy() for k in values}
@@ -162,7 +162,7 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
         for r, (source, i, at) in enumerate(rows[:k]):
             transition = int(source.kind[i])
             movable = at == index and transition in _TRANSITIONS and precision <= AT_GRAZING
-            if not movable or certificates.certified[i]:
+            if not movable or certificates.certified[r]:
                 continue
             ends = [test_value(transition, mu[e], float(x_min[e]), t_lam[e]) for e in (j - 1, j)]
             if np.sign(ends[0]) * np.sign(ends[1]) < 0:  # it changes sign across the grazing
