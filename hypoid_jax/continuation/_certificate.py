@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import numpy as np
 
 from ._bifurcation import (
@@ -150,6 +151,8 @@ def switches_change(branch: Branch, a: int, b: int) -> bool:
 def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificates:
     """The certificates of the special points (default: the branch's own)."""
     sp = branch.special if special is None else special
+    # (on the host: indexing device arrays row by row cost a dispatch each, ~15 ms a call)
+    sp = jax.tree.map(np.asarray, sp)
     k = int(sp.n)
     u, t = np.asarray(branch.u), np.asarray(branch.tangent)
     mu_b, x_min_b = np.asarray(branch.multipliers), np.asarray(branch.measures.x_min)
