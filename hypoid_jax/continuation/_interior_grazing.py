@@ -7,17 +7,17 @@ jump (a square-root law), and a fold's or period doubling's test function may ju
 it instead of crossing zero (a corner of the branch: campaign set 103). What changes there
 is the number of contact switches per orbit at that flank (`Measures.switches`).
 
-A bracket of the branch across which that number changes with no global grazing in it or
-next to it (x_min on one side of ±1 at both ends, and farther than NEAR_GRAZING from it) is
-re-continued with fine steps (`_retry.rerun`), again inside the sub-bracket where the count
-changes, until that sub-bracket is shorter than TOL in every component of u; its end with
-more switches (the orbit that touches) is listed as the grazing, of the flank whose count
-changed, with `precision` the sub-bracket's λ-width. Its certificate (`_certificate`): that
-width within AT_GRAZING, the counts differing across it; the extremum's value at the surface
-is not computed (the count's change inside that width is the evidence). Where a finer run
-stops seeing the change (at a sharp corner of the branch), the grazing is listed from the
-last sub-bracket that did see it, and fails its certificate on that width. One degree of
-freedom only.
+A bracket of the branch across which that number changes by more than the global grazings in
+it explain (x_min through ±1: at most 2 switches a period at that flank), with x_min farther
+than NEAR_GRAZING from ±1 at both ends, is re-continued with fine steps (`_retry.rerun`),
+again inside the sub-bracket where the count changes, until that sub-bracket is shorter than
+TOL in every component of u; its end with more switches (the orbit that touches) is listed
+as the grazing, of the flank whose count changed, with `precision` the sub-bracket's
+λ-width. Its certificate (`_certificate`): that width within AT_GRAZING, the counts
+differing across it; the extremum's value at the surface is not computed (the count's change
+inside that width is the evidence). Where a finer run stops seeing the change (at a sharp
+corner of the branch), the grazing is listed from the last sub-bracket that did see it, and
+fails its certificate on that width. One degree of freedom only.
 
 A fold, period doubling or branch point of the same bracket whose certificate failed, and
 whose test function changes sign across the located sub-bracket too, is a transition
@@ -60,35 +60,42 @@ SUBSTEPS, CHUNK = 32, 32
 _TRANSITIONS = (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
 
 
-def _switches(branch: Branch) -> np.ndarray:
-    return np.asarray(branch.measures.switches)[: int(branch.n)]
+def _near(x_min: np.ndarray) -> np.ndarray:
+    # (an orbit this close to touching with its global minimum may dip below the event
+    # tolerance, unseen by the switches: there a count change belongs to x_min's grazing)
+    return np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < NEAR_GRAZING
+
+
+def _unexplained(branch: Branch, j: int) -> bool:
+    """Whether a flank's switch count changes across [j − 1, j] by more than x_min's
+    grazings there explain (each crossing of ±1 by x_min: 2 switches a period, at most, at
+    that flank), with neither end next to such a grazing."""
+    x_min = np.asarray(branch.measures.x_min)
+    if not switches_change(branch, j - 1, j) or _near(x_min[[j - 1, j]]).any():
+        return False
+    counts = np.asarray(branch.measures.switches)
+    change = np.abs(counts[j].astype(int) - counts[j - 1])
+    a, b = float(x_min[j - 1]), float(x_min[j])
+    crossings = np.array([(a - c) * (b - c) < 0 for c in (1.0, -1.0)])  # drive, back flank
+    return bool(np.any(change > 2 * branch.n_periods * crossings))
 
 
 def unexplained_switch_changes(branch: Branch) -> list[int]:
-    """Indices j of the brackets [j − 1, j] across which a flank's switch count changes while
-    x_min does not cross ±1 (one degree of freedom; none otherwise)."""
+    """Indices j of the brackets [j − 1, j] across which a flank's switch count changes by
+    more than x_min's grazings explain (one degree of freedom; none otherwise)."""
     if branch.u.shape[-1] != 3:
         return []
-    x_min = np.asarray(branch.measures.x_min)[: int(branch.n)]
-    # (an orbit this close to touching with its global minimum may dip below the event
-    # tolerance, unseen by the switches: there a count change belongs to x_min's grazing)
-    near = np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < NEAR_GRAZING
-    return [
-        j
-        for j in range(1, int(branch.n))
-        if switches_change(branch, j - 1, j)
-        and not grazing_between(float(x_min[j - 1]), float(x_min[j]))
-        and not (near[j - 1] or near[j])
-    ]
+    return [j for j in range(1, int(branch.n)) if _unexplained(branch, j)]
 
 
 def _sub_bracket(fine: Branch, start: np.ndarray, along: np.ndarray, span: float):
     """The first j of the fine run, inside the parent bracket, where the switch counts
-    change (None if they do not)."""
-    counts, u = _switches(fine), np.asarray(fine.u)
+    change with no global grazing (None if they do not)."""
+    u, x_min = np.asarray(fine.u), np.asarray(fine.measures.x_min)
     for j in range(1, int(fine.n)):
         inside = along @ (u[j - 1] - start) <= span * (1 + 1e-9) + 1e-12
-        if inside and (counts[j] != counts[j - 1]).any():
+        global_grazing = grazing_between(float(x_min[j - 1]), float(x_min[j]))
+        if inside and not global_grazing and _unexplained(fine, j):
             return j
     return None
 
@@ -118,7 +125,7 @@ def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
 
 def _touching(fine: Branch, j: int) -> tuple[int, int]:
     """(the end of sub-bracket j with more switches, the kind of the grazing there)."""
-    counts = _switches(fine)
+    counts = np.asarray(fine.measures.switches)
     more = j if counts[j].sum() > counts[j - 1].sum() else j - 1
     other = j - 1 if more == j else j
     back = counts[more][1] != counts[other][1]
