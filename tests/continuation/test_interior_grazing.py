@@ -64,3 +64,45 @@ def test_a_local_minimum_of_the_listed_orbit_touches_the_surface(curve):
     touching = minima[minima > 0.99]
     assert touching.size >= 1
     assert np.min(np.abs(touching - 1.0)) < 1e-6
+
+
+# Campaign set 2 (benchmarks/validate.py, seed 2026): an interior grazing at ω̄ 0.3790688,
+# 1.5e-3 before the global one (x_min through +1 at 0.3805562), both in one bracket of the
+# default run, where the drive-flank switches go 6 → 0: more than the global grazing's 2.
+SET_2 = dict(
+    zeta=0.07903544521788329,
+    Fm=0.6010270303695284,
+    stiffness=[
+        [0.12142091118118221, 3.5398044418718055],
+        [0.03804246276858713, 2.7191284870748675],
+        [0.19939466803487538, 5.657691690319078],
+    ],
+    ste=[
+        [0.5130456156577005, 4.373064741896952],
+        [0.08050207150311185, 1.6433862576343636],
+        [0.0898908364080142, 1.43188753349479],
+    ],
+)
+
+
+def test_an_interior_grazing_in_the_bracket_of_a_global_one_is_found():
+    model = hj.Model.create(**SET_2)
+    curve = hj.frequency_response(model, 0.3133438188526751, 2.596860987537667, progress=False)
+    rows = [
+        (i, row)
+        for i, row in enumerate(curve.special_points_table())
+        if row["type"] == "grazing" and 0.378 < row["w"] < 0.381
+    ]
+    interior = [(i, row) for i, row in rows if row["interior"]]
+    assert len(rows) == 2 and len(interior) == 1, rows
+    i, row = interior[0]
+    assert row["certified"] and abs(row["w"] - 0.3790688) < 1e-6
+    # SciPy's orbits 1e-5 to either side in ω̄ (Newton from the listed state) have other
+    # switch counts: the grazing lies between them.
+    u = np.asarray(curve.special.u[i])
+    counts = [
+        ref.shoot(ref.params_of(model.with_w(float(u[-1]) + dw)), u[:-1]).flow.n_switches
+        for dw in (-1e-5, 1e-5)
+    ]
+    assert counts[0] != counts[1]
+    assert int(np.sum(np.asarray(curve.special.measures.switches[i]))) in counts
