@@ -1,10 +1,12 @@
 """A second look where a branch may hide something: brackets re-continued with fine steps.
 
-Two cases. A point whose certificate fails is looked at again (below). And a pair of
+Three cases. A point whose certificate fails is looked at again (below). A pair of
 consecutive branch points between which a test function changes sign with no special point
 of that kind refined there (as can happen where two runs from the two ends of the range were
 joined: the junction's segment was a step of neither run) is re-continued the same way, and
-what the finer run refines there is added.
+what the finer run refines there is added. So are the two brackets around a point where a
+guarded test function turns back close to zero (below TURN of its size a point away): it
+may have crossed zero and back within one of those steps, unseen by the step guard.
 
 A point whose certificate fails (off its bracket, a test function that did not reach zero,
 multipliers that contradict its type) is looked at again: the branch is re-continued from
@@ -37,6 +39,7 @@ from ._certificate import Certificates, certify, test_value
 from ._settings import Continuation, set_parameter
 
 SUBSTEPS = 16  # steps per bracket in the re-continuation
+TURN = 0.2  # a test function turning back this close to zero is looked at again
 MAX_EVALUATIONS = 600  # per re-continued bracket
 _CHUNK = 64
 
@@ -160,23 +163,27 @@ def recertify(
     return special, dataclasses.replace(certificates, reason=tuple(reasons))
 
 
+def _guarded_values(branch: Branch) -> np.ndarray:
+    """The guarded test functions at every branch point, (n, len(GUARDED))."""
+    mu, x_min = np.asarray(branch.multipliers), np.asarray(branch.measures.x_min)
+    t_lam = np.asarray(branch.tangent)[:, -1]
+    return np.array(
+        [
+            [test_value(g, mu[j], float(x_min[j]), float(t_lam[j])) for g in GUARDED]
+            for j in range(int(branch.n))
+        ]
+    )
+
+
 def unexplained_crossings(branch: Branch, special: SpecialPoints) -> list[tuple[int, int]]:
     """(index, kind) of every bracket [index − 1, index] of the branch across which a
     guarded test function changes sign with no special point of that kind listed there."""
-    n = int(branch.n)
-    mu, x_min = np.asarray(branch.multipliers), np.asarray(branch.measures.x_min)
-    t_lam = np.asarray(branch.tangent)[:, -1]
     k = int(special.n)
     index, kinds = np.asarray(special.index)[:k], np.asarray(special.kind)[:k]
     listed = {(int(i), int(kind)) for i, kind in zip(index, kinds, strict=True)}
-    values = np.array(
-        [
-            [test_value(g, mu[j], float(x_min[j]), float(t_lam[j])) for g in GUARDED]
-            for j in range(n)
-        ]
-    )
+    values = _guarded_values(branch)
     found = []
-    for j in range(1, n):
+    for j in range(1, int(branch.n)):
         change = np.sign(values[j - 1]) * np.sign(values[j]) < 0
         fold = change[GUARDED.index(FOLD)]
         for c, kind in zip(change, GUARDED, strict=True):
@@ -186,19 +193,39 @@ def unexplained_crossings(branch: Branch, special: SpecialPoints) -> list[tuple[
     return found
 
 
+def near_zero_turns(branch: Branch) -> list[tuple[int, int]]:
+    """(index, kind) of the two brackets around every branch point where a guarded test
+    function turns back (a local minimum of |ψ|, no sign change) below TURN of its size a
+    point before or after: it may have crossed zero and back inside one of those steps
+    (campaign set 168: the period-doubling function rose from −0.59 to −0.05 over one long
+    step, turned back, and had been above zero over 0.003 in ω̄ in between)."""
+    guarded = _guarded_values(branch)
+    values, signs = np.abs(guarded), np.sign(guarded)
+    found = []
+    for j in range(1, int(branch.n) - 1):
+        a, b, c = values[j - 1], values[j], values[j + 1]
+        same = (signs[j - 1] == signs[j]) & (signs[j] == signs[j + 1]) & (b > 0)
+        turn = same & (b < a) & (b <= c) & (b < TURN * np.maximum(a, c))
+        for kind in np.asarray(GUARDED)[turn]:
+            found += [(j, int(kind)), (j + 1, int(kind))]
+    return found
+
+
 def fill_gaps(branch: Branch, special: SpecialPoints, cont: Continuation, compiled):
-    """The special points with those of every unexplained crossing added (found by a finer
-    run of its bracket), in branch order; (special points, crossings still unexplained)."""
+    """The special points with those of every unexplained crossing and near-zero turn added
+    (found by a finer run of its bracket), in branch order; (special points, crossings
+    still unexplained)."""
     gaps = unexplained_crossings(branch, special)
-    if not gaps:
+    turns = [turn for turn in near_zero_turns(branch) if turn not in gaps]
+    if not gaps and not turns:
         return special, []
     k = int(special.n)
     rows = [(special, i, int(special.index[i])) for i in range(k)]
     left = []
-    for index, kind in gaps:
+    for index, kind in gaps + turns:
         found = _refined_in_bracket(branch, index, kind, cont, compiled)
         rows += [(source, j, index) for source, j in found]
-        if not found:
+        if not found and (index, kind) in gaps:  # (a turn need hide nothing)
             left.append((index, kind))
     rows.sort(key=lambda row: row[2])
     return special_rows(special, rows), left

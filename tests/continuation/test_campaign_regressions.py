@@ -2,7 +2,8 @@
 smallest window that reproduces it, checked against the independent SciPy code.
 
 Each failed on the tree before its fix: set 168's period-doubling bubble was stepped over
-(a step ended within 2 % of zero short of the predicted zero and the function turned back),
+(a step ended within 2 % of zero short of the predicted zero and the function turned back;
+in its whole window, a 0.15-long step carried the function to −0.05 where it turned back),
 and set 93's (both ends of the step far from zero);
 set 7's period-2 run of a period-1 orbit ended at a "rejoin" made of Newton noise
 (|c| ~ 1e-9) next to a fold, losing the rest of the curve; set 55 listed an uncertified fold
@@ -87,6 +88,23 @@ def test_a_bubble_entered_and_left_within_one_step_is_found():
     assert inside.size and outside.size
     assert np.min(_scipy_multipliers(model, u[inside[0]]).real) > -1.0
     assert np.min(_scipy_multipliers(model, u[outside[-1]]).real) < -1.0
+
+
+def test_a_bubble_stepped_over_by_the_whole_curve_is_found():
+    """Over set 168's whole window the step to ω̄ 0.5546 (0.15 long) carried the
+    period-doubling function from −0.59 to −0.05, where it turned back: the bubble lay inside
+    that step. The brackets around such a near-zero turn are re-continued finely
+    (`_retry.near_zero_turns`); each refined point has a multiplier at −1 by SciPy."""
+    model = hj.Model.create(**SET_168)
+    r = hj.frequency_response(model, 0.40866778251458546, 1.7718238073469474, progress=False)
+    rows = list(enumerate(r.special_points_table()))
+    pds = [(i, row) for i, row in rows if row["type"] == "period_doubling" and row["w"] < 0.549]
+    assert len(pds) == 2 and all(row["certified"] for _, row in pds), pds
+    lo, hi = sorted(row["w"] for _, row in pds)
+    assert 0.002 < hi - lo < 0.005
+    for i, _ in pds:
+        mu = _scipy_multipliers(model, np.asarray(r.special.u[i]))
+        assert np.min(np.abs(mu + 1.0)) < 1e-5
 
 
 def test_a_bubble_between_two_points_far_from_zero_is_found():
