@@ -115,8 +115,11 @@ def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
         def seen(fine, start=start, along=along, span=span):
             return _sub_bracket(fine, start, along, span) is not None
 
-        fine = rerun(branch, index, cont, compiled, SUBSTEPS, CHUNK, until=seen)
-        j = None if fine is None else _sub_bracket(fine, start, along, span)
+        for substeps in (SUBSTEPS, 8 * SUBSTEPS):  # (finer once where the first lost it)
+            fine = rerun(branch, index, cont, compiled, substeps, CHUNK, until=seen)
+            j = None if fine is None else _sub_bracket(fine, start, along, span)
+            if j is not None:
+                break
         if j is None:
             break
         branch, index = fine, j
