@@ -87,7 +87,8 @@ SET_2 = dict(
 
 def test_an_interior_grazing_in_the_bracket_of_a_global_one_is_found():
     model = hj.Model.create(**SET_2)
-    curve = hj.frequency_response(model, 0.3133438188526751, 2.596860987537667, progress=False)
+    # (the smallest window tried that keeps the two in one bracket: the set's own start)
+    curve = hj.frequency_response(model, 0.3133438188526751, 0.45, progress=False)
     rows = [
         (i, row)
         for i, row in enumerate(curve.special_points_table())
