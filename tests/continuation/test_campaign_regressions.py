@@ -91,12 +91,13 @@ def test_a_bubble_entered_and_left_within_one_step_is_found():
 
 
 def test_a_bubble_stepped_over_by_the_whole_curve_is_found():
-    """Over set 168's whole window the step to ω̄ 0.5546 (0.15 long) carried the
-    period-doubling function from −0.59 to −0.05, where it turned back: the bubble lay inside
-    that step. The brackets around such a near-zero turn are re-continued finely
+    """Over set 168's whole window (and from its start to 0.6) the step to ω̄ 0.5546, 0.15
+    long, carried the period-doubling function from −0.59 to −0.05, where it turned back:
+    the bubble lay inside that step. The brackets around such a near-zero turn are re-continued finely
     (`_retry.near_zero_turns`); each refined point has a multiplier at −1 by SciPy."""
     model = hj.Model.create(**SET_168)
-    r = hj.frequency_response(model, 0.40866778251458546, 1.7718238073469474, progress=False)
+    # (the smallest window tried with that step: the set's own start to 0.6)
+    r = hj.frequency_response(model, 0.40866778251458546, 0.6, progress=False)
     rows = list(enumerate(r.special_points_table()))
     pds = [(i, row) for i, row in rows if row["type"] == "period_doubling" and row["w"] < 0.549]
     assert len(pds) == 2 and all(row["certified"] for _, row in pds), pds
