@@ -93,8 +93,9 @@ def test_a_bubble_entered_and_left_within_one_step_is_found():
 def test_a_bubble_stepped_over_by_the_whole_curve_is_found():
     """Over set 168's whole window (and from its start to 0.6) the step to ω̄ 0.5546, 0.15
     long, carried the period-doubling function from −0.59 to −0.05, where it turned back:
-    the bubble lay inside that step. The brackets around such a near-zero turn are re-continued finely
-    (`_retry.near_zero_turns`); each refined point has a multiplier at −1 by SciPy."""
+    the bubble lay inside that step. The brackets around such a near-zero turn are
+    re-continued finely (`_retry.near_zero_turns`); each refined point has a multiplier at
+    −1 by SciPy."""
     model = hj.Model.create(**SET_168)
     # (the smallest window tried with that step: the set's own start to 0.6)
     r = hj.frequency_response(model, 0.40866778251458546, 0.6, progress=False)
