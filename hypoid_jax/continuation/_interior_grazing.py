@@ -15,9 +15,11 @@ TOL in every component of u; its end with more switches (the orbit that touches)
 as the grazing, of the flank whose count changed, with `precision` the sub-bracket's
 λ-width. Its certificate (`_certificate`): that width within AT_GRAZING, the counts
 differing across it; the extremum's value at the surface is not computed (the count's change
-inside that width is the evidence). Where a finer run stops seeing the change (at a sharp
-corner of the branch), the grazing is listed from the last sub-bracket that did see it, and
-fails its certificate on that width. One degree of freedom only.
+inside that width is the evidence). A finer run that stops seeing the change (at a sharp
+corner of the branch its corrector can land on the other leg: campaign set 103) is run once
+more with 8× finer steps; if that loses it too, the grazing is listed from the last
+sub-bracket that did see it, and fails its certificate on that width. One degree of freedom
+only.
 
 A fold, period doubling or branch point of the same bracket whose certificate failed, and
 whose test function changes sign across the located sub-bracket too, is a transition

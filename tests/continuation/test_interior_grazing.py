@@ -107,3 +107,49 @@ def test_an_interior_grazing_in_the_bracket_of_a_global_one_is_found():
     ]
     assert counts[0] != counts[1]
     assert int(np.sum(np.asarray(curve.special.measures.switches[i]))) in counts
+
+
+# Campaign set 103 (period 2): at a sharp corner of its branch an interior grazing (the
+# drive-flank switches 8 → 4 over the two periods) and a fold 1e-8 from it. The run of the
+# corner's bracket with 32 steps landed on the other leg and lost the count change; the fold
+# was listed uncertified (its test function jumped across the bracket).
+SET_103 = dict(
+    zeta=0.14723046158632924,
+    Fm=0.1057104576698997,
+    stiffness=[
+        [0.021046605773124692, 2.286066868104585],
+        [0.003329319873049188, 6.0764096277757895],
+        [0.006439311471403231, 5.042463044838705],
+    ],
+    ste=[
+        [1.0337080383834751, 1.68154492740203],
+        [0.38933567850612155, 5.695754065608396],
+        [0.16506189421762363, 2.409796066530675],
+    ],
+)
+
+
+def test_an_interior_grazing_at_a_corner_and_the_fold_beside_it_are_certified():
+    model = hj.Model.create(**SET_103)
+    curve = hj.frequency_response(model, 0.42, 0.46, n_periods=2, progress=False)
+    rows = [
+        (i, row)
+        for i, row in enumerate(curve.special_points_table())
+        if 0.4465 < row["w"] < 0.4467 and row["type"] in ("fold", "grazing")
+    ]
+    kinds = sorted((row["type"], row["interior"]) for _, row in rows)
+    assert kinds == [("fold", False), ("grazing", True)], rows
+    assert all(row["certified"] for _, row in rows), rows
+    for i, row in rows:
+        u = np.asarray(curve.special.u[i])
+        at = model.with_w(float(u[-1]))
+        if row["type"] == "fold":  # a real multiplier at +1 by SciPy's monodromy
+            mu = np.linalg.eigvals(ref.monodromy(ref.params_of(at), u[:-1], 2))
+            assert np.min(np.abs(mu - 1.0)) < 1e-3
+        else:  # a local extremum of X on +1, the global minimum inside the gap
+            x = np.asarray(hj.sampled_period(at, u[:-1], 2, 40_000).samples)[:, 0]
+            around = np.concatenate([x[-1:], x, x[:1]])
+            low = (around[1:-1] <= around[:-2]) & (around[1:-1] <= around[2:])
+            high = (around[1:-1] >= around[:-2]) & (around[1:-1] >= around[2:])
+            assert x.min() < 0.0
+            assert np.min(np.abs(x[low | high] - 1.0)) < 1e-6
