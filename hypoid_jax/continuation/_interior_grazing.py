@@ -9,7 +9,7 @@ is the number of contact switches per orbit at that flank (`Measures.switches`).
 
 A bracket of the branch across which that number changes by more than the global grazings in
 it explain (x_min through ±1: at most 2 switches a period at that flank), with x_min farther
-than NEAR_GRAZING from ±1 at both ends, is re-continued with fine steps (`_retry.rerun`),
+than TOUCHING from ±1 at both ends, is re-continued with fine steps (`_retry.rerun`),
 again inside the sub-bracket where the count changes, until that sub-bracket is shorter than
 TOL in every component of u; its end with more switches (the orbit that touches) is listed
 as the grazing, of the flank whose count changed, with `precision` the sub-bracket's
@@ -45,7 +45,6 @@ from ._bifurcation import (
 from ._branch import Branch
 from ._certificate import (
     AT_GRAZING,
-    NEAR_GRAZING,
     certify,
     grazing_between,
     switches_change,
@@ -53,6 +52,10 @@ from ._certificate import (
 )
 from ._retry import rerun, special_rows
 
+# x_min this close to ±1 (at either end of a bracket): its count change is x_min's. Not
+# NEAR_GRAZING (1e-3): campaign set 75 has an interior grazing where x_min is 1.1e-4 from +1
+# (the step cap resolves dips to 1e-8 deep: tests/engine/test_flow.py).
+TOUCHING = 1e-6
 TOL = 1e-7  # located sub-bracket, max |Δu| (λ included): AT_GRAZING / 10
 MAX_LEVELS = 10  # nested re-continuations, each shortening the bracket ~SUBSTEPS×
 # Steps per level and evaluations per chunk (measured on the reference curve's interior
@@ -63,9 +66,10 @@ _TRANSITIONS = (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
 
 
 def _near(x_min: np.ndarray) -> np.ndarray:
-    # (an orbit this close to touching with its global minimum may dip below the event
-    # tolerance, unseen by the switches: there a count change belongs to x_min's grazing)
-    return np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < NEAR_GRAZING
+    # (an orbit this close to touching with its global minimum may dip through a flank
+    # below what the events resolve, unseen by the switches: there a count change belongs
+    # to x_min's grazing)
+    return np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < TOUCHING
 
 
 def _unexplained(branch: Branch, j: int) -> bool:
