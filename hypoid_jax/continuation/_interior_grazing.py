@@ -11,8 +11,8 @@ A bracket of the branch across which that number changes by more than the global
 it explain (x_min through ±1: at most 2 switches a period at that flank), with x_min farther
 than TOUCHING from ±1 at both ends, is re-continued with fine steps (`_retry.rerun`),
 again inside the sub-bracket where the count changes, until that sub-bracket is shorter than
-TOL in every component of u; its end with more switches (the orbit that touches) is listed
-as the grazing, of the flank whose count changed, with `precision` the sub-bracket's
+TOL in every component of u; its end with the smaller shooting residual is listed as the
+grazing, of the flank whose count changed, with `precision` the sub-bracket's
 λ-width. Its certificate (`_certificate`): that width within AT_GRAZING, the counts
 differing across it; the extremum's value at the surface is not computed (the count's change
 inside that width is the evidence). A finer run that stops seeing the change (at a sharp
@@ -132,13 +132,11 @@ def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
     return branch, index
 
 
-def _touching(fine: Branch, j: int) -> tuple[int, int]:
-    """(the end of sub-bracket j with more switches, the kind of the grazing there)."""
+def _kind(fine: Branch, j: int) -> int:
+    """The kind of the grazing inside sub-bracket j: of the flank whose count changed."""
     counts = np.asarray(fine.measures.switches)
-    more = j if counts[j].sum() > counts[j - 1].sum() else j - 1
-    other = j - 1 if more == j else j
-    back = counts[more][1] != counts[other][1]
-    return more, INTERIOR_GRAZING_BACK if back else INTERIOR_GRAZING_LOSS
+    back = counts[j][1] != counts[j - 1][1]
+    return INTERIOR_GRAZING_BACK if back else INTERIOR_GRAZING_LOSS
 
 
 def _row(fine: Branch, i: int, kind: int, values: dict) -> SpecialPoints:
@@ -166,12 +164,15 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
     rows = [(special, i, int(special.index[i])) for i in range(k)]
     for index in brackets:
         fine, j = locate(branch, index, cont, compiled)
-        more, kind = _touching(fine, j)
-        u = np.asarray(fine.u)
+        kind, u = _kind(fine, j), np.asarray(fine.u)
         precision = float(abs(u[j, -1] - u[j - 1, -1]))
-        residual = compiled.shooting_residual(fine, u[more], cont)
+        # Either end is the grazing to TOL: the one Newton left closer to its orbit (next to
+        # a strongly unstable orbit an update of 1e-9 leaves a defect of ~1e-7: set 91).
+        residuals = [compiled.shooting_residual(fine, u[e], cont) for e in (j - 1, j)]
+        end = j - 1 + int(np.argmin(residuals))
+        residual = min(residuals)
         values = dict(precision=precision, test_value=np.nan, residual=residual)
-        grazing = _row(fine, more, kind, values)
+        grazing = _row(fine, end, kind, values)
         rows.append((grazing, 0, index))
         t_lam = np.asarray(fine.tangent)[:, -1]
         mu, x_min = np.asarray(fine.multipliers), np.asarray(fine.measures.x_min)
@@ -182,8 +183,8 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
                 continue
             ends = [test_value(transition, mu[e], float(x_min[e]), t_lam[e]) for e in (j - 1, j)]
             if np.sign(ends[0]) * np.sign(ends[1]) < 0:  # it changes sign across the grazing
-                value = ends[0] if more == j - 1 else ends[1]
+                value = ends[end - (j - 1)]
                 values = dict(precision=precision, test_value=value, residual=residual)
-                rows[r] = (_row(fine, more, transition, values), 0, index)
+                rows[r] = (_row(fine, end, transition, values), 0, index)
     rows.sort(key=lambda row: row[2])
     return special_rows(special, rows)
