@@ -30,6 +30,8 @@ grazing-induced).
 from __future__ import annotations
 
 import dataclasses
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
@@ -162,8 +164,10 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
     k = int(special.n)
     certificates = certify(branch, special)
     rows = [(special, i, int(special.index[i])) for i in range(k)]
-    for index in brackets:
-        fine, j = locate(branch, index, cont, compiled)
+    # (each in a thread: the compiled runs release the GIL, so two cores locate two at once)
+    with ThreadPoolExecutor(max_workers=min(len(brackets), len(os.sched_getaffinity(0)))) as pool:
+        located = list(pool.map(lambda index: locate(branch, index, cont, compiled), brackets))
+    for index, (fine, j) in zip(brackets, located, strict=True):
         kind, u = _kind(fine, j), np.asarray(fine.u)
         precision = float(abs(u[j, -1] - u[j - 1, -1]))
         # Either end is the grazing to TOL: the one Newton left closer to its orbit (next to
