@@ -7,7 +7,10 @@ slid off the bracket; the point is then not a fold, a period doubling, ... . Eac
 point is checked here, on the host, from what the loop stored:
 
 - converged: every corrector of the refinement converged and the iteration settled;
-- residual: the shooting defect max |y(nT) − s| at the point is below RESIDUAL_TOL;
+- residual: the shooting defect max |y(nT) − s| at the point is below RESIDUAL_TOL times
+  max(1, max |μ|): the defect a state error of that size leaves along the most expanding
+  direction (Newton stops at an update of ~1e-9; on an orbit with a multiplier of 15.8 that
+  left a defect of 1.6e-7: campaign set 183's back-flank grazing);
 - bracket: the point lies on its bracket [index − 1, index] of the branch (its arclength
   along the left point's tangent between the two ends, its state within the sagitta
   tolerance of the chord: the rule that joins two runs, `_joining.on_chord`);
@@ -171,8 +174,9 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
         elif not bool(sp.converged[i]):
             smooth.append("the refinement did not converge")
         residual = float(out["residual"][i])
-        if not residual <= RESIDUAL_TOL:
-            placed.append(f"shooting residual {residual:.1e} above {RESIDUAL_TOL:.0e}")
+        allowed = RESIDUAL_TOL * max(1.0, float(np.max(np.abs(mu_c))))
+        if not residual <= allowed:
+            placed.append(f"shooting residual {residual:.1e} above {allowed:.1e}")
         position, grazing = np.nan, False
         if 1 <= index < n:
             a, b = index - 1, index
