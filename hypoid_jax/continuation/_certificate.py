@@ -139,9 +139,15 @@ def _at_grazing(sp: SpecialPoints, i: int, x_min: float) -> bool:
     return bool(np.any(np.abs(lam[:k][same] - lam[i]) <= AT_GRAZING))
 
 
+def surfaces_crossed(x_a: float, x_b: float) -> np.ndarray:
+    """[+1 (drive flank), −1 (back flank)]: which contact surface x_min passes between two
+    orbits (a global grazing)."""
+    return np.array([np.sign(x_a - c) * np.sign(x_b - c) < 0 for c in (1.0, -1.0)])
+
+
 def grazing_between(x_a: float, x_b: float) -> bool:
     """Whether x_min passes a contact surface (±1) between two orbits (a global grazing)."""
-    return any(np.sign(x_a - c) * np.sign(x_b - c) < 0 for c in (1.0, -1.0))
+    return bool(surfaces_crossed(x_a, x_b).any())
 
 
 def switches_change(branch: Branch, a: int, b: int) -> bool:

@@ -30,12 +30,11 @@ grazing-induced).
 from __future__ import annotations
 
 import dataclasses
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
 
+from ..engine import thread_map
 from ._bifurcation import (
     BRANCH_POINT,
     FOLD,
@@ -49,6 +48,7 @@ from ._certificate import (
     AT_GRAZING,
     certify,
     grazing_between,
+    surfaces_crossed,
     switches_change,
     test_value,
 )
@@ -83,8 +83,7 @@ def _unexplained(branch: Branch, j: int) -> bool:
         return False
     counts = np.asarray(branch.measures.switches)
     change = np.abs(counts[j].astype(int) - counts[j - 1])
-    a, b = float(x_min[j - 1]), float(x_min[j])
-    crossings = np.array([(a - c) * (b - c) < 0 for c in (1.0, -1.0)])  # drive, back flank
+    crossings = surfaces_crossed(float(x_min[j - 1]), float(x_min[j]))  # drive, back flank
     return bool(np.any(change > 2 * branch.n_periods * crossings))
 
 
@@ -165,8 +164,7 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
     certificates = certify(branch, special)
     rows = [(special, i, int(special.index[i])) for i in range(k)]
     # (each in a thread: the compiled runs release the GIL, so two cores locate two at once)
-    with ThreadPoolExecutor(max_workers=min(len(brackets), len(os.sched_getaffinity(0)))) as pool:
-        located = list(pool.map(lambda index: locate(branch, index, cont, compiled), brackets))
+    located = thread_map(lambda index: locate(branch, index, cont, compiled), brackets)
     for index, (fine, j) in zip(brackets, located, strict=True):
         kind, u = _kind(fine, j), np.asarray(fine.u)
         precision = float(abs(u[j, -1] - u[j - 1, -1]))

@@ -175,13 +175,16 @@ def _guarded_values(branch: Branch) -> np.ndarray:
     )
 
 
-def unexplained_crossings(branch: Branch, special: SpecialPoints) -> list[tuple[int, int]]:
+def unexplained_crossings(
+    branch: Branch, special: SpecialPoints, values: np.ndarray | None = None
+) -> list[tuple[int, int]]:
     """(index, kind) of every bracket [index − 1, index] of the branch across which a
-    guarded test function changes sign with no special point of that kind listed there."""
+    guarded test function changes sign with no special point of that kind listed there
+    (`values`: the branch's `_guarded_values`, if already computed)."""
     k = int(special.n)
     index, kinds = np.asarray(special.index)[:k], np.asarray(special.kind)[:k]
     listed = {(int(i), int(kind)) for i, kind in zip(index, kinds, strict=True)}
-    values = _guarded_values(branch)
+    values = _guarded_values(branch) if values is None else values
     found = []
     for j in range(1, int(branch.n)):
         change = np.sign(values[j - 1]) * np.sign(values[j]) < 0
@@ -193,13 +196,14 @@ def unexplained_crossings(branch: Branch, special: SpecialPoints) -> list[tuple[
     return found
 
 
-def near_zero_turns(branch: Branch) -> list[tuple[int, int]]:
+def near_zero_turns(branch: Branch, values: np.ndarray | None = None) -> list[tuple[int, int]]:
     """(index, kind) of the two brackets around every branch point where a guarded test
     function turns back (a local minimum of |ψ|, no sign change) below TURN of its size a
     point before or after: it may have crossed zero and back inside one of those steps
     (campaign set 168: the period-doubling function rose from −0.59 to −0.05 over one long
-    step, turned back, and had been above zero over 0.003 in ω̄ in between)."""
-    guarded = _guarded_values(branch)
+    step, turned back, and had been above zero over 0.003 in ω̄ in between). `values` as
+    `unexplained_crossings`'s."""
+    guarded = _guarded_values(branch) if values is None else values
     values, signs = np.abs(guarded), np.sign(guarded)
     found = []
     for j in range(1, int(branch.n) - 1):
@@ -215,8 +219,9 @@ def fill_gaps(branch: Branch, special: SpecialPoints, cont: Continuation, compil
     """The special points with those of every unexplained crossing and near-zero turn added
     (found by a finer run of its bracket), in branch order; (special points, crossings
     still unexplained)."""
-    gaps = unexplained_crossings(branch, special)
-    turns = [turn for turn in near_zero_turns(branch) if turn not in gaps]
+    values = _guarded_values(branch)  # (5 ms on the reference curve: computed once)
+    gaps = unexplained_crossings(branch, special, values)
+    turns = [turn for turn in near_zero_turns(branch, values) if turn not in gaps]
     if not gaps and not turns:
         return special, []
     k = int(special.n)

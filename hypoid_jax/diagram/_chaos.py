@@ -36,11 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from ..engine import RESULTS, Integrator, lyapunov_exponents, period_map
+from ..engine import RESULTS, Integrator, lyapunov_exponents, period_map, thread_map
 from ..model import MdofModel, Model, coordinate_names, mesh_coordinate, mesh_velocity
 from ..response import Sweep, sweep
 from ._quasi_periodic import LAMBDA_ZERO, MIN_POINTS, invariant_curve, is_quasi_periodic
-from ._threads import thread_map
 
 LABELS = ("periodic", "chaotic", "quasi_periodic", "unresolved")
 

@@ -46,7 +46,7 @@ from ..continuation import (
     strobes,
     switch_tree,
 )
-from ..engine import Shooting
+from ..engine import Shooting, thread_map
 from ..model import GearParameters, MdofModel, Model, SupportedGear
 from ..response import frequency_response
 from ._attractors import (
@@ -70,7 +70,6 @@ from ._chaos import (
     state_size,
 )
 from ._result import Diagram
-from ._threads import thread_map
 
 CELL_MAP = "cell map"  # Diagram.attractor_search: the (X, X') grid and cell map (one DOF)
 INITIAL_STATES = "initial states"  # ... the initial-state search (n > 1 DOF)

@@ -54,6 +54,7 @@ _LAZY = {  # public name -> the module defining it
         "_shooting",
     ),
     **dict.fromkeys(("Transient", "settle", "simulate", "static_equilibrium"), "_transient"),
+    **dict.fromkeys(("cores", "thread_map"), "_threads"),
 }  # fmt: skip
 
 __all__ = [  # (the names are loaded on first use)

@@ -15,6 +15,14 @@ import hypoid_jax as hj
 from hypoid_jax import reference as ref
 
 
+def _local_extrema(x):
+    """(minima, maxima) masks of a periodic sampled signal."""
+    around = np.concatenate([x[-1:], x, x[:1]])
+    low = (around[1:-1] <= around[:-2]) & (around[1:-1] <= around[2:])
+    high = (around[1:-1] >= around[:-2]) & (around[1:-1] >= around[2:])
+    return low, high
+
+
 @pytest.fixture(scope="module")
 def curve():
     return hj.frequency_response(hj.reference_gear(), 0.47, 0.50, progress=False)
@@ -58,8 +66,7 @@ def test_a_local_minimum_of_the_listed_orbit_touches_the_surface(curve):
     model = hj.reference_gear().to_model(float(u[-1]))
     n = 40_000  # a sample every 1.6e-4 rad: a minimum's value to ~1e-8
     x = np.asarray(hj.sampled_period(model, u[:-1], 1, n).samples)[:, 0]
-    around = np.concatenate([x[-1:], x, x[:1]])
-    minima = x[(around[1:-1] <= around[:-2]) & (around[1:-1] <= around[2:])]
+    minima = x[_local_extrema(x)[0]]
     assert minima.min() < 0.9  # the global minimum, inside the gap
     touching = minima[minima > 0.99]
     assert touching.size >= 1
@@ -148,8 +155,6 @@ def test_an_interior_grazing_at_a_corner_and_the_fold_beside_it_are_certified():
             assert np.min(np.abs(mu - 1.0)) < 1e-3
         else:  # a local extremum of X on +1, the global minimum inside the gap
             x = np.asarray(hj.sampled_period(at, u[:-1], 2, 40_000).samples)[:, 0]
-            around = np.concatenate([x[-1:], x, x[:1]])
-            low = (around[1:-1] <= around[:-2]) & (around[1:-1] <= around[2:])
-            high = (around[1:-1] >= around[:-2]) & (around[1:-1] >= around[2:])
+            low, high = _local_extrema(x)
             assert x.min() < 0.0
             assert np.min(np.abs(x[low | high] - 1.0)) < 1e-6

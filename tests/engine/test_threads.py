@@ -1,4 +1,5 @@
-"""thread_map: the diagram's independent pieces in threads, in order, stoppable."""
+"""thread_map: independent pieces (a diagram's frequencies, ...) in threads, in order,
+stoppable."""
 
 import os
 import threading
@@ -6,8 +7,8 @@ import time
 
 import pytest
 
-from hypoid_jax.diagram import _threads
-from hypoid_jax.diagram._threads import thread_map
+from hypoid_jax.engine import _threads
+from hypoid_jax.engine._threads import thread_map
 
 
 @pytest.fixture(autouse=True)

@@ -1,4 +1,5 @@
-"""Independent pieces of a diagram (one ω̄ each) computed in threads, one per CPU core.
+"""Independent pieces of work (a diagram's frequencies, a curve's interior grazings)
+computed in threads, one per CPU core.
 
 The compiled calls release the GIL while they run, so on a CPU each core runs one: the cell
 maps at 31 frequencies of the reference set took 2.9 s in two threads instead of 5.6 s one
@@ -32,7 +33,7 @@ def thread_map(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
     workers = min(len(items), cores())
     if workers <= 1:
         return [fn(x) for x in items]
-    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hypoid-jax-diagram")
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hypoid-jax")
     try:
         return list(pool.map(fn, items))
     finally:
