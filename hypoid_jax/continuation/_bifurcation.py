@@ -11,7 +11,12 @@ special point):
                      neutral saddle, μ_i μ_j = 1 for real μ: the certificate tells them apart)
     branch point     det(Φ − I) = Π(1 − μ_i) changing sign where t_λ does not (a
                      multiplier through +1 off a fold)
-    grazing          x_min − 1 (onset of contact loss) and x_min + 1 (back-flank impact)
+    grazing          x_min − 1 (onset of contact loss) and x_min + 1 (back-flank impact);
+                     at an interior extremum: X at the stationary point nearest each flank,
+                     the global minimum left out (`Measures.interior`), minus 1 and plus 1,
+                     whose sign changes count only where that flank's contact switch count
+                     changes too (the nearest point can change identity, a jump; one degree
+                     of freedom only)
     peak             dA/dη = ∇_u A · t, a local maximum of the amplitude along the branch
                      (only + → − changes count), the resonance peak as a true extremum
     rejoin           (branches of period 2n only) Re(c · c̄_left), c the lowest subharmonic
@@ -36,11 +41,11 @@ from ..engine import Measures
 FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK, PEAK, REJOIN = (
     range(8)
 )
-N_KINDS = 8  # the loop's test functions
 # Grazings at an interior (not the global) extremum of X, at the drive flank or the back
-# flank: no test function of the loop; found on the host where the number of contact
-# switches changes (`_interior_grazing`).
+# flank: refined by the loop where their test function crosses zero, and found on the host
+# where the number of contact switches changes unexplained (`_interior_grazing`).
 INTERIOR_GRAZING_LOSS, INTERIOR_GRAZING_BACK = 8, 9
+N_KINDS = 10  # the loop's test functions
 INTERIOR_GRAZINGS = (INTERIOR_GRAZING_LOSS, INTERIOR_GRAZING_BACK)
 GRAZINGS = (GRAZING_LOSS, GRAZING_BACK, *INTERIOR_GRAZINGS)
 KIND_NAMES = (
@@ -64,6 +69,11 @@ GRAZING_SURFACE = {
 # The test functions whose every sign change must be seen and explained: the fold's ω̄-turn,
 # the multipliers' distances to ±1 and to the unit circle, the grazing distances.
 GUARDED = (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER, BRANCH_POINT, GRAZING_LOSS, GRAZING_BACK)
+# ... and those that guard the loop's steps besides: an interior extremum heading for a flank
+# (a pair of interior grazings inside one step changes no switch count: campaign set 156).
+# (Not checked again on the host: the nearest stationary point can change identity, and
+# its test function jump; the switch counts are checked there instead.)
+STEP_GUARDED = (*GUARDED, *INTERIOR_GRAZINGS)
 
 
 def multiplier_tests(multipliers, xp=jnp):
@@ -99,7 +109,7 @@ def torus_ratio(multipliers) -> float:
 
 def test_functions(
     tangent, multipliers, measures: Measures, amplitude_gradient, reference_bin
-) -> Float[Array, "... 8"]:
+) -> Float[Array, "... 10"]:
     """All test functions at one point (or a batch), in kind order.
 
     `reference_bin` is the first_bin of the bracket's left point (for REJOIN)."""
@@ -108,15 +118,34 @@ def test_functions(
     peak = jnp.where(measures.amplitude > PEAK_FLOOR, peak, jnp.nan)  # NaN: no sign change
     grazing = [measures.x_min - 1.0, measures.x_min + 1.0]
     subharmonic = jnp.real(measures.first_bin * jnp.conj(reference_bin))
-    return jnp.stack([tangent[..., -1], pd, ns, bp, *grazing, peak, subharmonic], axis=-1)
+    interior = interior_tests(measures.interior, multipliers.shape[-1])
+    functions = [tangent[..., -1], pd, ns, bp, *grazing, peak, subharmonic, *interior]
+    return jnp.stack(functions, axis=-1)
 
 
-def crossings(psi_left, psi_right, period_doubled: bool) -> Bool[Array, " 8"]:
-    """Which test functions change sign between two consecutive points.
+def interior_tests(interior, state_size: int, xp=jnp) -> list:
+    """[drive, back] interior-grazing test values from `Measures.interior` (last axis);
+    NaN for n degrees of freedom (not followed there)."""
+    if state_size != 2:
+        return [xp.full(interior.shape[:-1], xp.nan)] * 2
+    return [interior[..., 0] - 1.0, interior[..., 1] + 1.0]
+
+
+def crossings(
+    psi_left, psi_right, period_doubled: bool, switches_left, switches_right
+) -> Bool[Array, " 10"]:
+    """Which test functions change sign between two consecutive points (`switches_*`: the
+    points' contact switch counts per flank, `Measures.switches`).
 
     `period_doubled` (static): the branch has period 2n and may rejoin a period-n parent.
     """
     change = jnp.sign(psi_left) * jnp.sign(psi_right) < 0
+    # An interior extremum through a flank changes that flank's switch count; without it
+    # the sign change is the nearest stationary point changing identity.
+    counted = jnp.all(switches_left >= 0) & jnp.all(switches_right >= 0)
+    recounted = counted & (switches_left != switches_right)
+    interior = np.asarray(INTERIOR_GRAZINGS)
+    change = change.at[interior].set(change[interior] & recounted)
     # A multiplier through +1 at a fold is the fold itself, not a branch point.
     change = change.at[BRANCH_POINT].set(change[BRANCH_POINT] & ~change[FOLD])
     # Amplitude maxima only (dA/dη from + to −), not minima.

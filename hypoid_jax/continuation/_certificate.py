@@ -20,9 +20,11 @@ point is checked here, on the host, from what the loop stored:
     period doubling  a real multiplier at −1;
     Neimark–Sacker   a complex pair on the unit circle;
     branch point     a real multiplier at +1 off a fold (det(Φ − I) = 0, t_λ ≠ 0);
-    grazing          x_min at +1 (contact loss) or −1 (back flank); at an interior extremum
-                     (`_interior_grazing`): located between orbits whose switch counts
-                     differ, to a λ-width (its precision) within AT_GRAZING;
+    grazing          x_min at +1 (contact loss) or −1 (back flank); at an interior
+                     extremum: that extremum at its flank to AT_GRAZING (one the host
+                     located between orbits whose switch counts differ, `_interior_grazing`:
+                     that λ-width, its precision, within AT_GRAZING, the counts differing
+                     across its bracket);
     peak             dA/dη at 0 (no multiplier condition).
   and the test function at the point is near zero relative to its values at the bracket
   ends (a jump across the bracket leaves it at the size of those values).
@@ -47,6 +49,7 @@ from ._bifurcation import (
     GRAZING_BACK,
     GRAZING_LOSS,
     GRAZINGS,
+    INTERIOR_GRAZING_LOSS,
     INTERIOR_GRAZINGS,
     KIND_NAMES,
     NEIMARK_SACKER,
@@ -54,6 +57,7 @@ from ._bifurcation import (
     PERIOD_DOUBLING,
     REJOIN,
     SpecialPoints,
+    interior_tests,
     multiplier_tests,
 )
 from ._branch import Branch
@@ -97,8 +101,9 @@ def _real(mu) -> np.ndarray:
     return np.abs(mu.imag) <= 1e-9 * np.maximum(1.0, np.abs(mu))
 
 
-def condition_value(kind: int, mu: np.ndarray, x_min: float) -> float:
-    """The defining condition of `kind` at multipliers `mu` (d,) and x_min (0 when met)."""
+def condition_value(kind: int, mu: np.ndarray, x_min: float, interior=(np.nan,) * 2) -> float:
+    """The defining condition of `kind` at multipliers `mu` (d,), x_min and the interior
+    stationary points nearest each flank (`Measures.interior`) (0 when met)."""
     real = _real(mu)
     if kind in (FOLD, BRANCH_POINT):
         return float(np.min(np.where(real, np.abs(mu.real - 1.0), np.inf)))
@@ -110,6 +115,9 @@ def condition_value(kind: int, mu: np.ndarray, x_min: float) -> float:
         return abs(x_min - 1.0)
     if kind == GRAZING_BACK:
         return abs(x_min + 1.0)
+    if kind in INTERIOR_GRAZINGS:
+        drive, back = interior_tests(np.asarray(interior, dtype=float), mu.shape[-1], np)
+        return float(abs(drive if kind == INTERIOR_GRAZING_LOSS else back))
     return np.nan
 
 
@@ -208,18 +216,25 @@ def certify(branch: Branch, special: SpecialPoints | None = None) -> Certificate
                     )
         else:
             placed.append("no bracket on the branch")
-        if kind in INTERIOR_GRAZINGS:
+        # (an interior grazing located on the host, between orbits whose switch counts
+        # differ, has no test value: its condition is the width it was located to)
+        counted = kind in INTERIOR_GRAZINGS and not np.isfinite(sp.test_value[i])
+        if counted and not grazing:
+            placed.append("no switch count change in its bracket")
+        if counted:
             condition = float(sp.precision[i])
             if not condition <= AT_GRAZING:
                 placed.append(
                     f"located to {condition:.1e} in λ only (not within {AT_GRAZING:.0e}): a"
                     " finer run of its bracket stopped seeing the switch count change"
                 )
-            if not grazing:
-                placed.append("no switch count change in its bracket")
         else:
-            condition = condition_value(kind, mu_c, x_min)
-        if kind not in (PEAK, REJOIN, *INTERIOR_GRAZINGS) and not condition <= CONDITION_TOL:
+            condition = condition_value(kind, mu_c, x_min, sp.measures.interior[i])
+        # (a stationary point at the flank is an interior grazing by definition; to
+        # AT_GRAZING, where a jump of its test function, the nearest one changing
+        # identity, stays at the size of the jump)
+        tol = AT_GRAZING if kind in INTERIOR_GRAZINGS else CONDITION_TOL
+        if kind not in (PEAK, REJOIN) and not counted and not condition <= tol:
             condition_failed = True
             smooth.append(_contradiction(kind, mu_c, x_min))
         induced = grazing and condition_failed and kind in (FOLD, PERIOD_DOUBLING, BRANCH_POINT)
@@ -258,6 +273,9 @@ _WANTED = {
 def _contradiction(kind: int, mu: np.ndarray, x_min: float) -> str:
     if kind in (GRAZING_LOSS, GRAZING_BACK):
         return f"x_min = {x_min:.6g}, not {'+1' if kind == GRAZING_LOSS else '-1'}"
+    if kind in INTERIOR_GRAZINGS:
+        flank = "+1" if kind == INTERIOR_GRAZING_LOSS else "-1"
+        return f"its interior extremum is not at {flank} (to {AT_GRAZING:.0e})"
     shown = ", ".join(f"{m.real:.4g}" + (f"{m.imag:+.4g}i" if m.imag else "") for m in mu)
     return f"its multipliers ({shown}) contradict a {KIND_NAMES[kind]}: no {_WANTED[kind]}"
 

@@ -1,28 +1,38 @@
-"""Grazings at interior extrema of X, found where the number of contact switches changes.
+"""Grazings at interior extrema of X the loop did not refine, found where the number of
+contact switches changes.
 
-The loop's grazing test functions, x_min ∓ 1, see where the *global* minimum of X meets a
+The loop's grazing test functions x_min ∓ 1 see where the *global* minimum of X meets a
 contact surface. A local extremum that is not the global one can meet a surface too: a
 separation (or back-contact) interval opens or closes inside the orbit, the multipliers
 jump (a square-root law), and a fold's or period doubling's test function may jump across
-it instead of crossing zero (a corner of the branch: campaign set 103). What changes there
-is the number of contact switches per orbit at that flank (`Measures.switches`).
+it instead of crossing zero (a corner of the branch: campaign set 103). The loop follows the
+stationary point nearest each flank (`Measures.interior`) and refines where it crosses the
+flank together with that flank's switch count (`Measures.switches`). What it can miss, this
+module finds on the host:
 
-A bracket of the branch across which that number changes by more than the global grazings in
-it explain (x_min through ±1: at most 2 switches a period at that flank), with x_min farther
-than TOUCHING from ±1 at both ends, is re-continued with fine steps (`_retry.rerun`),
-again inside the sub-bracket where the count changes, until that sub-bracket is shorter than
-TOL in every component of u; its end with the smaller shooting residual is listed as the
-grazing, of the flank whose count changed, with `precision` the sub-bracket's
-λ-width. Its certificate (`_certificate`): that width within AT_GRAZING, the counts
-differing across it; the extremum's value at the surface is not computed (the count's change
-inside that width is the evidence). A finer run that stops seeing the change (at a sharp
-corner of the branch its corrector can land on the other leg: campaign set 103) is run once
-more with 8× finer steps; if that loses it too, the grazing is listed from the last
-sub-bracket that did see it, and fails its certificate on that width. One degree of freedom
-only.
+- a bracket across which a flank's count changes by more than the global grazings and the
+  interior grazings listed in it explain (x_min through ±1, or one listed: at most 2
+  switches a period at that flank each), with x_min farther than TOUCHING from ±1 at both
+  ends: two stationary points crossed in one step (campaign set 2, 6 → 4 → 2), or the
+  nearest one changed identity on the way;
+- a bracket across which the interior test function changes sign within PAIR_NEAR of zero
+  while the count does not change: one stationary point may have crossed the flank each
+  way in one step (campaign set 178, 2 → 4 → 2 over 4.6e-5 in ω̄).
+
+Each is first re-continued once with fine steps (`_retry.rerun`), and the interior grazings
+that run's loop refines inside it are listed. Where it refines none and the counts changed,
+the grazing is located by nesting: re-continued again inside the sub-bracket where the
+count changes, until that sub-bracket is shorter than TOL in every component of u; its end
+with the smaller shooting residual is listed as the grazing, of the flank whose count
+changed, with `precision` the sub-bracket's λ-width and no test value. Its certificate
+(`_certificate`): that width within AT_GRAZING, the counts differing across it. A finer
+run that stops seeing the change (at a sharp corner of the branch its corrector can land on
+the other leg: campaign set 103) is run once more with 8× finer steps; if that loses it too,
+the grazing is listed from the last sub-bracket that did see it, and fails its certificate
+on that width. One degree of freedom only.
 
 A fold, period doubling or branch point of the same bracket whose certificate failed, and
-whose test function changes sign across the located sub-bracket too, is a transition
+whose test function changes sign across the nested sub-bracket too, is a transition
 induced by the grazing: it is moved onto the grazing (`certify` then certifies it there as
 grazing-induced).
 """
@@ -40,6 +50,7 @@ from ._bifurcation import (
     FOLD,
     INTERIOR_GRAZING_BACK,
     INTERIOR_GRAZING_LOSS,
+    INTERIOR_GRAZINGS,
     PERIOD_DOUBLING,
     SpecialPoints,
 )
@@ -60,6 +71,7 @@ from ._retry import rerun, special_rows
 TOUCHING = 1e-6
 TOL = 1e-7  # located sub-bracket, max |Δu| (λ included): AT_GRAZING / 10
 MAX_LEVELS = 10  # nested re-continuations, each shortening the bracket ~SUBSTEPS×
+PAIR_NEAR = 0.05  # |ψ| at both ends of a bracket where a pair of interior grazings may hide
 # Steps per level and evaluations per chunk (measured on the reference curve's interior
 # grazing, located in 0.29 s at 8 and 4, 0.22 s at 16 and 8, 0.17 s at 16 and 16, 0.15 s at
 # 32 and 32: the levels' fixed costs dominate).
@@ -74,25 +86,63 @@ def _near(x_min: np.ndarray) -> np.ndarray:
     return np.minimum(np.abs(x_min - 1.0), np.abs(x_min + 1.0)) < TOUCHING
 
 
-def _unexplained(branch: Branch, j: int) -> bool:
+def _unexplained(branch: Branch, j: int, refined=(0, 0)) -> bool:
     """Whether a flank's switch count changes across [j − 1, j] by more than x_min's
     grazings there explain (each crossing of ±1 by x_min: 2 switches a period, at most, at
-    that flank), with neither end next to such a grazing."""
+    that flank) with the `refined` interior grazings listed there (per flank, the same
+    each), with neither end next to such a grazing."""
     x_min = np.asarray(branch.measures.x_min)
     if not switches_change(branch, j - 1, j) or _near(x_min[[j - 1, j]]).any():
         return False
     counts = np.asarray(branch.measures.switches)
     change = np.abs(counts[j].astype(int) - counts[j - 1])
     crossings = surfaces_crossed(float(x_min[j - 1]), float(x_min[j]))  # drive, back flank
-    return bool(np.any(change > 2 * branch.n_periods * crossings))
+    explained = 2 * branch.n_periods * (crossings + np.asarray(refined))
+    return bool(np.any(change > explained))
 
 
-def unexplained_switch_changes(branch: Branch) -> list[int]:
+def _refined(special: SpecialPoints) -> dict[int, np.ndarray]:
+    """Per bracket, the interior grazings listed in it at each flank (drive, back)."""
+    k = int(special.n)
+    kinds, index = np.asarray(special.kind)[:k], np.asarray(special.index)[:k]
+    refined = {}
+    for kind, j in zip(kinds, index, strict=True):
+        if kind in INTERIOR_GRAZINGS:
+            flank = int(kind == INTERIOR_GRAZING_BACK)
+            refined.setdefault(int(j), np.zeros(2, int))[flank] += 1
+    return refined
+
+
+def unexplained_switch_changes(branch: Branch, special: SpecialPoints) -> list[int]:
     """Indices j of the brackets [j − 1, j] across which a flank's switch count changes by
-    more than x_min's grazings explain (one degree of freedom; none otherwise)."""
+    more than x_min's grazings and the interior grazings listed there in `special` explain
+    (one degree of freedom; none otherwise)."""
     if branch.u.shape[-1] != 3:
         return []
-    return [j for j in range(1, int(branch.n)) if _unexplained(branch, j)]
+    refined = _refined(special)
+    zero = np.zeros(2, int)
+    return [j for j in range(1, int(branch.n)) if _unexplained(branch, j, refined.get(j, zero))]
+
+
+def suspected_pairs(branch: Branch, special: SpecialPoints) -> list[int]:
+    """Indices j of the brackets [j − 1, j] across which an interior-grazing test function
+    changes sign, within PAIR_NEAR of zero at both ends, while that flank's switch count
+    does not change (so the loop did not refine it): two stationary points may have passed
+    the flank inside the step, one each way (campaign set 178: a pair 4.6e-5 apart in ω̄),
+    or the nearest one changed identity (one degree of freedom; none otherwise)."""
+    if branch.u.shape[-1] != 3:
+        return []
+    interior = np.asarray(branch.measures.interior)
+    counts = np.asarray(branch.measures.switches)
+    psi = np.stack([interior[:, 0] - 1.0, interior[:, 1] + 1.0], axis=1)
+    refined, found = _refined(special), []
+    for j in range(1, int(branch.n)):
+        change = np.sign(psi[j - 1]) * np.sign(psi[j]) < 0
+        near = np.maximum(np.abs(psi[j - 1]), np.abs(psi[j])) <= PAIR_NEAR
+        same = counts[j - 1] == counts[j]
+        if j not in refined and np.any(change & near & same):
+            found.append(j)
+    return found
 
 
 def _sub_bracket(fine: Branch, start: np.ndarray, along: np.ndarray, span: float):
@@ -107,11 +157,49 @@ def _sub_bracket(fine: Branch, start: np.ndarray, along: np.ndarray, span: float
     return None
 
 
-def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
+def _refined_by_loop(fine: Branch, start, along, span: float) -> list[tuple[SpecialPoints, int]]:
+    """(source, row) of the certified interior grazings that the loop of a finer run
+    refined inside the parent bracket (from `start`, along `along`, `span` long)."""
+    if fine is None:
+        return []
+    sp = jax.tree.map(np.asarray, fine.special)
+    certified = certify(fine, sp).certified
+    found = []
+    for i in range(int(sp.n)):
+        eta = float(along @ (sp.u[i] - start))
+        inside = -1e-9 <= eta <= span * (1 + 1e-9) + 1e-12
+        if int(sp.kind[i]) in INTERIOR_GRAZINGS and certified[i] and inside:
+            found.append((sp, i))
+    return found
+
+
+def _listed(special: SpecialPoints, source: SpecialPoints, i: int, index: int) -> bool:
+    """Whether row i of `source`, found in bracket `index`, is listed in `special` already
+    (the same kind in that bracket, to AT_GRAZING in λ)."""
+    k = int(special.n)
+    kinds, at = np.asarray(special.kind)[:k], np.asarray(special.index)[:k]
+    lam = np.asarray(special.u)[:k, -1]
+    same = (kinds == int(source.kind[i])) & (at == index)
+    return bool(np.any(np.abs(lam[same] - float(source.u[i, -1])) <= AT_GRAZING))
+
+
+def first_look(branch: Branch, index: int, cont, compiled):
+    """(rows, fine run): the interior grazings that a finer run of bracket [index − 1,
+    index] refines there (each in a step of its own, where the loop's test function and
+    the switch count change together), and that run."""
+    u, t = np.asarray(branch.u), np.asarray(branch.tangent)
+    start, along = u[index - 1], t[index - 1]
+    span = float(along @ (u[index] - start))
+    fine = rerun(branch, index, cont, compiled, SUBSTEPS, CHUNK)
+    return _refined_by_loop(fine, start, along, span), fine
+
+
+def locate(branch: Branch, index: int, cont, compiled, fine=None) -> tuple[Branch, int]:
     """(branch, j): the shortest sub-bracket [j − 1, j] found inside which the switch counts
     of bracket [index − 1, index] change: shorter than TOL, unless a finer run stops seeing
     the change (at a sharp corner of the branch its corrector can land on the other leg),
-    where it is the last one that did (its width is then the grazing's precision)."""
+    where it is the last one that did (its width is then the grazing's precision). `fine`:
+    the first finer run of the bracket, if already made."""
     for _ in range(MAX_LEVELS):
         u, t = np.asarray(branch.u), np.asarray(branch.tangent)
         if np.max(np.abs(u[index] - u[index - 1])) <= TOL:
@@ -123,13 +211,14 @@ def locate(branch: Branch, index: int, cont, compiled) -> tuple[Branch, int]:
             return _sub_bracket(fine, start, along, span) is not None
 
         for substeps in (SUBSTEPS, 8 * SUBSTEPS):  # (finer once where the first lost it)
-            fine = rerun(branch, index, cont, compiled, substeps, CHUNK, until=seen)
+            if fine is None or substeps != SUBSTEPS:
+                fine = rerun(branch, index, cont, compiled, substeps, CHUNK, until=seen)
             j = None if fine is None else _sub_bracket(fine, start, along, span)
             if j is not None:
                 break
         if j is None:
             break
-        branch, index = fine, j
+        branch, index, fine = fine, j, None
     return branch, index
 
 
@@ -157,15 +246,30 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
     """The special points with every interior grazing of the branch added (in branch order),
     and the transitions it induces moved onto it. `compiled` is the module of compiled entry
     points."""
-    brackets = unexplained_switch_changes(branch)
+    counted = unexplained_switch_changes(branch, special)
+    brackets = sorted({*counted, *suspected_pairs(branch, special)})
     if not brackets:
         return special
     k = int(special.n)
     certificates = certify(branch, special)
     rows = [(special, i, int(special.index[i])) for i in range(k)]
+
+    def look(index):
+        found, fine = first_look(branch, index, cont, compiled)
+        if found or index not in counted:
+            return found, None
+        return [], locate(branch, index, cont, compiled, fine)
+
     # (each in a thread: the compiled runs release the GIL, so two cores locate two at once)
-    located = thread_map(lambda index: locate(branch, index, cont, compiled), brackets)
-    for index, (fine, j) in zip(brackets, located, strict=True):
+    looked = thread_map(look, brackets)
+    located = []
+    for index, (found, nested) in zip(brackets, looked, strict=True):
+        rows += [
+            (source, i, index) for source, i in found if not _listed(special, source, i, index)
+        ]
+        if nested is not None:
+            located.append((index, nested))
+    for index, (fine, j) in located:
         kind, u = _kind(fine, j), np.asarray(fine.u)
         precision = float(abs(u[j, -1] - u[j - 1, -1]))
         # Either end is the grazing to TOL: the one Newton left closer to its orbit (next to

@@ -33,9 +33,9 @@ from ..engine import RESULTS, Measures, floquet_multipliers, liouville_error
 from ..model import Model
 from ._bifurcation import (
     BRANCH_POINT,
-    GUARDED,
     N_KINDS,
     REJOIN,
+    STEP_GUARDED,
     Illinois,
     SpecialPoints,
     crossings,
@@ -67,7 +67,7 @@ class _Point(eqx.Module):
     det_error: Float[Array, ""]
     residual: Float[Array, ""]  # max |G(u)| of its evaluation
     measures: Measures
-    psi: Float[Array, " 6"]
+    psi: Float[Array, " K"]
 
 
 class ContinuationState(eqx.Module):
@@ -179,7 +179,7 @@ def predict(base: _Point, eta, first: Float[Array, "2 d+1"], second: Float[Array
     return jnp.where(usable, hermite, base.u + eta * base.tangent)
 
 
-_GUARDED = np.array(GUARDED)  # the test functions that guard the step
+_GUARDED = np.array(STEP_GUARDED)  # the test functions that guard the step
 _GUARD_FLOOR = 1e-6  # |ψ| below this at both points: at zero already, not heading there
 _GUARD_REACH = 2.0  # steps up to twice the linearly predicted zero (a parabola's vertex)
 _GUARD_PAST = 0.05  # ... and just past the zero of the parabola through three points
@@ -293,8 +293,8 @@ def init(
         previous_psi=jnp.full(N_KINDS, jnp.nan),
         ds=jnp.asarray(cont.ds, dtype=float),
         guarded=jnp.asarray(jnp.inf),
-        expected=jnp.full(len(GUARDED), jnp.inf),
-        parabola=jnp.zeros((2, len(GUARDED))),
+        expected=jnp.full(len(STEP_GUARDED), jnp.inf),
+        parabola=jnp.zeros((2, len(STEP_GUARDED))),
         rechecked=jnp.asarray(False),
         eta=jnp.zeros(()),
         u_iter=u0,
@@ -398,7 +398,8 @@ def step(state: ContinuationState, cont: Continuation) -> ContinuationState:
 
     # -- continuation: store an accepted point, look for sign changes since the base -----
     branch = _store(branch, point, state.newton_k, accept)
-    flags = crossings(base.psi, point.psi, n_periods > 1) & ~first
+    switches = base.measures.switches, point.measures.switches
+    flags = crossings(base.psi, point.psi, n_periods > 1, *switches) & ~first
     grow = jnp.where(state.newton_k <= cont.newton_fast, 1.5, 1.0)
     grow = jnp.where(state.newton_k >= cont.newton_slow, 0.6, grow)
     # The tangent turns by about (curvature × step): shrink where this step turned by more

@@ -21,11 +21,21 @@ from ..model import (
     region_of,
 )
 from ._flow import Flow, Integrator, measured_period, newton_along_orbit
-from ._orbit_statistics import FORCE_MAX, N_HARMONICS, X_MAX, X_MIN, OrbitStatistics
+from ._orbit_statistics import (
+    FLANKS,
+    FORCE_MAX,
+    N_HARMONICS,
+    NEAREST,
+    X_MAX,
+    X_MIN,
+    OrbitStatistics,
+    nearest_count,
+)
 
 NO_IMPACT, SINGLE_SIDED, DOUBLE_SIDED, NO_CONTACT = 0, 1, 2, 3
 REGIME_NAMES = ("no_impact", "single_sided", "double_sided", "no_contact")
 _EXTREMUM_NEWTON_STEPS = 2  # cubic convergence from the best candidate; the value is stationary
+_SAME_PHASE = 1e-6  # located stationary points this close in phase (mod 2π) are one
 
 
 class Measures(eqx.Module):
@@ -46,6 +56,10 @@ class Measures(eqx.Module):
             and at the back flank (X = −1) (−1 in padding). They change where any extremum of
             X, not only the global ones, meets a contact surface: a grazing at an interior
             extremum, which x_min and x_max do not see.
+        interior: X at the stationary point nearest the drive flank (X = +1) and at the one
+            nearest the back flank (X = −1), the global minimum (and its copies a period
+            apart) left out, located on the orbit (NaN where there is none): where one
+            passes its flank an interior extremum grazes it.
         harmonics: |X| amplitude of harmonics k/n of the mesh frequency, k = 0..7 (k = 0 the
             mean; Fourier integrals over the orbit).
         first_bin: complex Fourier coefficient of X at 1/n of the mesh frequency over the
@@ -69,6 +83,7 @@ class Measures(eqx.Module):
     accel_max: Float[Array, ""]
     regime: Int[Array, ""]
     switches: Int[Array, " 2"]
+    interior: Float[Array, " 2"]
     harmonics: Float[Array, " H"]
     first_bin: Complex[Array, ""]
     coordinate_max: Float[Array, " n"]
@@ -86,6 +101,7 @@ class Measures(eqx.Module):
             *(nan,) * 8,
             regime=jnp.full((), -1),
             switches=jnp.full(2, -1),
+            interior=jnp.full(2, jnp.nan),
             harmonics=jnp.full(N_HARMONICS, jnp.nan),
             first_bin=jnp.full((), jnp.nan, dtype=complex),
             coordinate_max=coordinates,
@@ -153,15 +169,16 @@ def _stationary_point(model, integrator, t, y, lo, hi, fn):
 
 
 def _located_extremes(model, integrator, stats: OrbitStatistics):
-    """(x_max, x_min, force_max) located on the orbit from their best candidates: where
-    X' = 0 for the extremes of X, where dF/dθ = 0 for the elastic mesh force κ(θ)·fb(X).
+    """(x_max, x_min, force_max, interior) located on the orbit from their best candidates:
+    where X' = 0 for the extremes of X and the stationary points nearest each flank, where
+    dF/dθ = 0 for the elastic mesh force κ(θ)·fb(X).
 
-    The three are one Newton along the orbit, vmapped over the candidates, rather than three
-    (a third of the code to trace and compile; the arithmetic is negligible). The force is
-    fb restricted to its candidate's region, smooth along that region's flow, and never below
+    All are one Newton along the orbit, vmapped over the candidates, rather than several
+    (less code to trace and compile; the arithmetic is negligible). The force is fb
+    restricted to its candidate's region, smooth along that region's flow, and never below
     the best step end's value (e.g. when the maximum sits at a switch).
     """
-    best = stats.best  # rows X_MAX, X_MIN, FORCE_MAX: [value, θ, state, θ_lo, θ_hi]
+    best = stats.best  # rows as OrbitStatistics.best: [value, θ, state, θ_lo, θ_hi]
     is_force = jnp.arange(best.shape[0]) == FORCE_MAX
 
     def locate(t0, y0, lo, hi, force_row):
@@ -173,10 +190,30 @@ def _located_extremes(model, integrator, stats: OrbitStatistics):
             return jnp.where(force_row, model_.kappa(t) * region_backlash(x, contact), x)
 
         t, y = _stationary_point(model, integrator, t0, y0, lo, hi, value)
-        return value(model, t, y)
+        return value(model, t, y), t
 
-    located = jax.vmap(locate)(best[:, 1], best[:, 2:-2], best[:, -2], best[:, -1], is_force)
-    return located[X_MAX], located[X_MIN], jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])
+    located, phase = jax.vmap(locate)(best[:, 1], best[:, 2:-2], best[:, -2], best[:, -1], is_force)
+    interior = _interior(best, located, phase, stats.n_periods)
+    force_max = jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])
+    return located[X_MAX], located[X_MIN], force_max, interior
+
+
+def _interior(best, located, phase, n_periods: int):
+    """[drive, back]: X at the located stationary point nearest each flank that is not the
+    global minimum (its candidate's step holds the located minimum, or it lies a whole
+    number of periods from it: a copy), NaN where none is left."""
+    k = nearest_count(n_periods)
+    t_min = phase[X_MIN]
+    values = []
+    for f in range(len(FLANKS)):
+        rows = jnp.arange(NEAREST + f * k, NEAREST + (f + 1) * k)
+        lo, hi = best[rows, -2], best[rows, -1]
+        gap = jnp.remainder(phase[rows] - t_min + jnp.pi, 2 * jnp.pi) - jnp.pi
+        same = ((lo <= t_min) & (t_min <= hi)) | (jnp.abs(gap) < _SAME_PHASE)
+        usable = ~same & jnp.isfinite(best[rows, 0])
+        first = jnp.argmax(usable)
+        values.append(jnp.where(usable[first], located[rows][first], jnp.nan))
+    return jnp.stack(values)
 
 
 def measures_from_flow(
@@ -189,7 +226,7 @@ def measures_from_flow(
     mean = q[0]
     h = N_HARMONICS - 1
     coefficients = 2.0 * (q[2 : 2 + h] - 1j * q[2 + h :])  # as 2·rfft/N of dense samples
-    x_max, x_min, force_max = _located_extremes(model, integrator, stats)
+    x_max, x_min, force_max, interior = _located_extremes(model, integrator, stats)
     support = stats.support.reshape(4, -1)  # rows q, −q, s, −s
     return Measures(
         x_max=x_max,
@@ -202,6 +239,7 @@ def measures_from_flow(
         accel_max=stats.accel_max,
         regime=contact_regime(flow, model),
         switches=flank_switches(flow, model),
+        interior=interior,
         harmonics=jnp.concatenate([mean[None], jnp.abs(coefficients)]),
         first_bin=coefficients[0],
         coordinate_max=support[0],

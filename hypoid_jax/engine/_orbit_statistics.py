@@ -18,10 +18,13 @@ from jax import lax
 from jaxtyping import Array, Float
 
 from ..model import (
+    BACK,
+    DRIVE,
     acceleration,
     exit_condition,
     mesh_coordinate,
     mesh_force,
+    mesh_region,
     mesh_velocity,
     support_coordinates,
     support_forces,
@@ -59,9 +62,22 @@ def step_integrals(model, tableau, t0, t1, y0, k, x_ref, n_periods: int):
 
 
 # Rows of OrbitStatistics.best: the largest X, the smallest X (stored as −X) and the largest
-# mesh force; columns: the (signed) value, the phase and state (d entries) to start Newton
-# from, and the phase interval that holds the extreme.
-X_MAX, X_MIN, FORCE_MAX = 0, 1, 2
+# mesh force, then the stationary points of X nearest the drive flank (X = +1) and nearest
+# the back flank (X = −1), `nearest_count(n)` of each, nearest first (valued −|X − (±1)|);
+# columns: the (signed) value, the phase and state (d entries) to start Newton from, and the
+# phase interval that holds the extreme.
+X_MAX, X_MIN, FORCE_MAX, NEAREST = 0, 1, 2, 3
+FLANKS = (1.0, -1.0)
+
+
+def nearest_count(n_periods: int) -> int:
+    """Stationary points kept per flank: the global minimum and its n − 1 copies on an
+    n-period orbit that repeats each period, and one more (the nearest other extremum)."""
+    return n_periods + 1
+
+
+def _rows(n_periods: int) -> int:
+    return NEAREST + len(FLANKS) * nearest_count(n_periods)
 
 
 def _hermite_extreme(t0, t1, x0, x1, m0, m1):
@@ -89,7 +105,7 @@ def _point_candidates(t, y, args, dtmax):
     force = mesh_force(model, t, x)
     accel = jnp.abs(acceleration(model, t, y))
     at = jnp.concatenate([jnp.stack([t]), y, jnp.stack([t - dtmax, t + dtmax])])
-    values = jnp.stack([x, -x, force])[:, None]
+    values = jnp.stack([x, -x, force])[:, None]  # (a step end is no stationary point)
     q, s = support_coordinates(model, y), support_forces(model, y)
     support = jnp.concatenate([q, -q, s, -s])
     rows = jnp.concatenate([values, jnp.broadcast_to(at, (3, at.shape[0]))], axis=1)
@@ -109,6 +125,15 @@ def _support_in_step(model, t0, t1, y0, y1):
     return jnp.concatenate([top[:n], bottom[:n], top[n:], bottom[n:]])
 
 
+def _keep_nearest(kept, candidate):
+    """The rows `kept` (best first) with `candidate` inserted in its place (by value), the
+    last row dropped: a running selection of the best few."""
+    place = jnp.sum(kept[:, 0] >= candidate[0])
+    shifted = jnp.concatenate([candidate[None], kept[:-1]])
+    i = jnp.arange(kept.shape[0])[:, None]
+    return jnp.where(i < place, kept, jnp.where(i == place, candidate, shifted))
+
+
 class OrbitStatistics(eqx.Module):
     """Integrals over the orbit and its extreme candidates.
 
@@ -116,9 +141,10 @@ class OrbitStatistics(eqx.Module):
         integrals: ∫X dθ, ∫(X − x_ref)² dθ, ∫X cos(kθ/n) dθ and ∫X sin(kθ/n) dθ, k = 1..7.
         x_ref: X at the start (makes the variance integral well-conditioned).
         best: per row X_MAX, X_MIN, FORCE_MAX the best candidate so far: [value, θ, state,
-            θ_lo, θ_hi] (one array, so that a step updates it in one operation). An extreme
-            of X inside a step is valued by the step's cubic Hermite interpolant and
-            bracketed by the step; other candidates are step ends, bracketed by dtmax.
+            θ_lo, θ_hi] (one array, so that a step updates it in one operation), then per
+            flank the `nearest_count` stationary points of X nearest it. An extreme of X
+            inside a step is valued by the step's cubic Hermite interpolant and bracketed
+            by the step; other candidates are step ends, bracketed by dtmax.
         force_min, accel_max: smallest elastic mesh force and largest |X''| at a step end.
         support: the largest q, −q, s and −s (4n entries; s the structure's spring forces,
             e.g. the bearings'): step ends and, inside a step, the Hermite interpolant's
@@ -138,19 +164,33 @@ class OrbitStatistics(eqx.Module):
     def start(cls, t, y, args, dtmax, n_periods: int) -> "OrbitStatistics":
         q = 2 + 2 * (N_HARMONICS - 1)
         unset = jnp.concatenate([jnp.array([-jnp.inf, 0.0]), y, jnp.zeros(2)])
-        best = jnp.broadcast_to(unset, (3, unset.shape[0]))
+        best = jnp.broadcast_to(unset, (_rows(n_periods), unset.shape[0]))
         x_ref = lax.stop_gradient(mesh_coordinate(args[0], y))
         support = jnp.full(4 * support_coordinates(args[0], y).shape[0], -jnp.inf)
         empty = cls(jnp.zeros(q), x_ref, best, jnp.inf, 0.0, support, n_periods)
         return empty.offer(t, y, args, dtmax)
 
-    def _take(self, candidate, force, accel, support, ok) -> "OrbitStatistics":
-        better = ok & (candidate[:, 0] > self.best[:, 0])
+    def _take(
+        self, candidate, force, accel, support, ok, stationary=None, stationary_ok=None
+    ) -> "OrbitStatistics":
+        """Take the candidate rows X_MAX, X_MIN, FORCE_MAX if ok (and `stationary`, a
+        stationary point of X as one row per flank, for the nearest rows if stationary_ok)."""
+        better = ok & (candidate[:, 0] > self.best[:NEAREST, 0])
+        best = self.best.at[:NEAREST].set(
+            jnp.where(better[:, None], candidate, self.best[:NEAREST])
+        )
+        if stationary is not None:
+            k = nearest_count(self.n_periods)
+            for f in range(len(FLANKS)):
+                rows = slice(NEAREST + f * k, NEAREST + (f + 1) * k)
+                kept = best[rows]
+                nearer = _keep_nearest(kept, stationary[f])
+                best = best.at[rows].set(jnp.where(stationary_ok, nearer, kept))
         return eqx.tree_at(
             lambda s: (s.best, s.force_min, s.accel_max, s.support),
             self,
             (
-                jnp.where(better[:, None], candidate, self.best),
+                best,
                 jnp.where(ok, jnp.minimum(self.force_min, force), self.force_min),
                 jnp.where(ok, jnp.maximum(self.accel_max, accel), self.accel_max),
                 jnp.where(ok, jnp.maximum(self.support, support), self.support),
@@ -169,7 +209,7 @@ class OrbitStatistics(eqx.Module):
         m0, m1 = mesh_velocity(model, y0) / model.w, mesh_velocity(model, y1) / model.w  # dX/dθ
         x0, x1 = mesh_coordinate(model, y0), mesh_coordinate(model, y1)
         s, x_hat = _hermite_extreme(t0, t1, x0, x1, m0, m1)
-        near_start = s < 0.5
+        near_start = (s < 0.5) | ~ok  # (a crossing step's end lies beyond the surface)
         seed = jnp.concatenate(
             [jnp.stack([jnp.where(near_start, t0, t1)]), jnp.where(near_start, y0, y1)]
         )
@@ -183,9 +223,26 @@ class OrbitStatistics(eqx.Module):
         )
         crest_or_trough = jnp.stack([(m0 > 0) & (m1 <= 0), (m0 < 0) & (m1 >= 0)])
         rows_x = jnp.where(crest_or_trough[:, None], inside, candidate[:2])
+        # A step that crosses a contact surface still offers its stationary point if that
+        # lies on the step's side of the surface (before the crossing: a dip out of contact
+        # and back within one step of the solver, as at an interior grazing).
+        contact = mesh_region(model, args[1])
+        on_side = jnp.where(
+            contact == DRIVE,
+            x_hat >= 1.0,
+            jnp.where(contact == BACK, x_hat <= -1.0, jnp.abs(x_hat) <= 1.0),
+        )
+        distance = jnp.stack([-jnp.abs(x_hat - c) for c in FLANKS])
+        offered = jnp.any(crest_or_trough) & (ok | on_side)
+        distance = jnp.where(offered, distance, -jnp.inf)
+        stationary = jnp.concatenate(
+            [distance[:, None], jnp.broadcast_to(bracket, (len(FLANKS), bracket.shape[0]))],
+            axis=1,
+        )
         if support.shape[0]:  # n degrees of freedom only: nothing to trace for one
             support = jnp.maximum(support, _support_in_step(model, t0, t1, y0, y1))
-        return self._take(jnp.concatenate([rows_x, candidate[2:]]), force, accel, support, ok)
+        rows = jnp.concatenate([rows_x, candidate[2:]])
+        return self._take(rows, force, accel, support, ok, stationary, ok | on_side)
 
     def add(self, integrals) -> "OrbitStatistics":
         return eqx.tree_at(lambda s: s.integrals, self, self.integrals + integrals)

@@ -108,6 +108,12 @@ class _Tracer:
         z = np.array(z, dtype=float)
         z[index] = value
         out = self.correct(z, row, value, b, c)
+        if not bool(out.converged) and bool(out.point.ok):
+            # Next to a grazing the critical function's derivative is poor and Newton
+            # bounces at ~1e-6 before it settles (the reference map's fold at ω̄ 0.4758,
+            # Fm 0.7, an interior grazing 5e-4 away: 10 iterations from its interpolated
+            # crossing): one more round from where the first stopped.
+            out = self.correct(np.asarray(out.z), row, value, b, c)
         return out if bool(out.converged) else None
 
 

@@ -119,10 +119,20 @@ def test_a_bubble_between_two_points_far_from_zero_is_found():
     assert len(pds) == 2 and all(row["certified"] for row in pds)
     lo, hi = sorted(row["w"] for row in pds)
     assert 0.001 < hi - lo < 0.005
-    u = np.asarray(r.branch.u[: r.n_points])
-    inside = np.flatnonzero((u[:, -1] > lo + 2e-4) & (u[:, -1] < hi - 2e-4))
-    assert inside.size
-    assert np.min(_scipy_multipliers(model, u[inside[0]]).real) < -1.0
+    # SciPy's orbit in the middle of the bubble (Newton from the state at its first
+    # doubling) has a multiplier beyond −1.
+    first = np.asarray(
+        r.special.u[
+            next(
+                i
+                for i, row in enumerate(r.special_points_table())
+                if row["type"] == "period_doubling" and row["w"] == lo
+            )
+        ]
+    )
+    orbit = ref.shoot(ref.params_of(model.with_w(0.5 * (lo + hi))), first[:-1])
+    assert orbit.converged and np.max(np.abs(orbit.s - first[:-1])) < 1e-2
+    assert np.min(np.asarray(orbit.multipliers).real) < -1.0
 
 
 def test_noise_in_the_subharmonic_of_a_period_one_orbit_is_no_rejoin():

@@ -73,9 +73,10 @@ def test_a_local_minimum_of_the_listed_orbit_touches_the_surface(curve):
     assert np.min(np.abs(touching - 1.0)) < 1e-6
 
 
-# Campaign set 2 (benchmarks/validate.py, seed 2026): an interior grazing at ω̄ 0.3790688,
-# 1.5e-3 before the global one (x_min through +1 at 0.3805562), both in one bracket of the
-# default run, where the drive-flank switches go 6 → 0: more than the global grazing's 2.
+# Campaign set 2 (benchmarks/validate.py, seed 2026): two interior grazings at ω̄ 0.3790688
+# and 0.3791626, 1.5e-3 before the global one (x_min through +1 at 0.3805562), all three in
+# one bracket of the default run, where the drive-flank switches go 6 → 4 → 2 → 0: more than
+# one interior grazing explains (the loop refines one; the host finds the other).
 SET_2 = dict(
     zeta=0.07903544521788329,
     Fm=0.6010270303695284,
@@ -92,28 +93,123 @@ SET_2 = dict(
 )
 
 
-def test_an_interior_grazing_in_the_bracket_of_a_global_one_is_found():
+def _scipy_switches(model, w: float, guess) -> int:
+    """The switches of SciPy's periodic orbit at ω̄ = w, Newton from `guess` (the
+    converged orbit checked to lie next to it: the same branch)."""
+    orbit = ref.shoot(ref.params_of(model.with_w(w)), guess)
+    assert orbit.converged and np.max(np.abs(orbit.s - guess)) < 1e-2
+    return orbit.flow.n_switches
+
+
+def _counts_around(model, u, dw: float) -> list[int]:
+    """SciPy's switch counts at ω̄ ∓ dw around a listed point u = [s, ω̄]."""
+    return [_scipy_switches(model, float(u[-1]) + d, u[:-1]) for d in (-dw, dw)]
+
+
+def test_interior_grazings_in_the_bracket_of_a_global_one_are_found():
     model = hj.Model.create(**SET_2)
-    # (the smallest window tried that keeps the two in one bracket: the set's own start)
+    # (the smallest window tried that keeps them in one bracket: the set's own start)
     curve = hj.frequency_response(model, 0.3133438188526751, 0.45, progress=False)
     rows = [
         (i, row)
         for i, row in enumerate(curve.special_points_table())
         if row["type"] == "grazing" and 0.378 < row["w"] < 0.381
     ]
-    interior = [(i, row) for i, row in rows if row["interior"]]
-    assert len(rows) == 2 and len(interior) == 1, rows
-    i, row = interior[0]
-    assert row["certified"] and abs(row["w"] - 0.3790688) < 1e-6
-    # SciPy's orbits 1e-5 to either side in ω̄ (Newton from the listed state) have other
-    # switch counts: the grazing lies between them.
-    u = np.asarray(curve.special.u[i])
-    counts = [
-        ref.shoot(ref.params_of(model.with_w(float(u[-1]) + dw)), u[:-1]).flow.n_switches
-        for dw in (-1e-5, 1e-5)
+    interior = sorted(
+        ((row["w"], i, row) for i, row in rows if row["interior"]), key=lambda r: r[0]
+    )
+    assert len(rows) == 3 and len(interior) == 2, rows
+    for (w, i, row), expected in zip(interior, (0.3790688, 0.3791626), strict=True):
+        assert row["certified"] and abs(w - expected) < 1e-6
+        # SciPy's orbits 1e-5 to either side in ω̄ (Newton from the listed state) have
+        # other switch counts: the grazing lies between them.
+        u = np.asarray(curve.special.u[i])
+        counts = _counts_around(model, u, 1e-5)
+        assert counts[0] != counts[1]
+        assert int(np.sum(np.asarray(curve.special.measures.switches[i]))) in counts
+
+
+# Campaign set 156: two interior grazings 1.5e-3 apart in ω̄ (a local minimum of X dips
+# below the drive flank and comes back), inside one step of the default run, where the
+# switch counts at its two ends agree (2 → 4 → 2). The tree before the loop's interior test
+# function (the nearest stationary point's distance to the flank, a step guard) missed both.
+SET_156 = dict(
+    zeta=0.09928400698825307,
+    Fm=0.9270785311021755,
+    stiffness=[[0.321291014124164, 0.20410297814346906], [0.0, 0.0], [0.0, 0.0]],
+    ste=[
+        [1.2483143637186114, 1.6336350402119129],
+        [0.10831086680024965, 0.652684399123596],
+        [0.1862299706614744, 4.509998152885807],
+    ],
+)
+# Campaign set 178: two interior grazings 4.6e-5 apart in ω̄, next to a fold (0.575614),
+# the switch counts equal at the two ends of the step that holds them; found where the
+# interior test function changes sign near zero with no count change (`suspected_pairs`).
+# The tree before missed both in this window.
+SET_178 = dict(
+    zeta=0.13399380267204797,
+    Fm=0.36362956461999135,
+    stiffness=[
+        [0.05588559974782511, 2.5069889433209602],
+        [0.11828150453646306, 4.415536008241486],
+        [0.02511232859708083, 5.6531822891136665],
+    ],
+    ste=[
+        [1.1428119539259132, 2.8526797618372512],
+        [0.021313954225596333, 5.814085910662727],
+        [0.26706726246699825, 4.032817035750044],
+    ],
+)
+
+
+@pytest.mark.parametrize(
+    "params, window, pair",
+    [
+        (SET_156, (0.65, 0.75), (0.697216, 0.698685)),
+        (SET_178, (0.57, 0.59), (0.575731, 0.575777)),
+    ],
+    ids=["set156", "set178"],
+)
+def test_a_pair_of_interior_grazings_inside_one_step_is_found(params, window, pair):
+    model = hj.Model.create(**params)
+    curve = hj.frequency_response(model, *window, progress=False)
+    lo, hi = pair
+    rows = [
+        (i, row)
+        for i, row in enumerate(curve.special_points_table())
+        if row["interior"] and lo - 1e-5 < row["w"] < hi + 1e-5
     ]
-    assert counts[0] != counts[1]
-    assert int(np.sum(np.asarray(curve.special.measures.switches[i]))) in counts
+    assert len(rows) == 2 and all(row["certified"] for _, row in rows), rows
+    (i, first), (j, second) = sorted(rows, key=lambda r: r[1]["w"])
+    assert abs(first["w"] - lo) < 1e-6 and abs(second["w"] - hi) < 1e-6
+    # SciPy's orbits 1e-5 to either side in ω̄ of each (Newton from its state: the same leg
+    # of the branch) have switch counts that differ by 2.
+    for k in (i, j):
+        counts = _counts_around(model, np.asarray(curve.special.u[k]), 1e-5)
+        assert abs(counts[0] - counts[1]) == 2, counts
+
+
+def test_the_stationary_point_nearest_the_drive_flank_is_where_scipy_samples_it():
+    """Measures.interior (located by Newton along the orbit) against the local extrema of
+    SciPy's dense-sampled orbit, the global minimum left out: on the reference set at an
+    orbit whose interior minimum dips below +1 (4 switches) and one where it stays above."""
+    gear = hj.reference_gear()
+    for w in (0.484, 0.5):
+        orbit = hj.find_orbit(gear.to_model(w))
+        measures = hj.measure_orbit(orbit.model, orbit.s)
+        period = 2 * np.pi / w
+        n = 40_000  # a sample every 1.6e-4 rad of mesh phase: an extremum's value to ~1e-8
+        times = np.linspace(0.0, period, n, endpoint=False)
+        flow = ref.flow(ref.params_of(orbit.model), np.asarray(orbit.s), period, t_eval=times)
+        x = flow.y_eval[:, 0]
+        low, high = _local_extrema(x)
+        stationary = np.flatnonzero(low | high)
+        others = stationary[stationary != np.argmin(x)]
+        nearest = x[others[np.argmin(np.abs(x[others] - 1.0))]]
+        assert abs(float(measures.interior[0]) - nearest) < 1e-6, (w, nearest)
+        below = nearest < 1.0
+        assert int(measures.switches[0]) == (4 if below else 2)
 
 
 # Campaign set 103 (period 2): at a sharp corner of its branch an interior grazing (the
