@@ -40,6 +40,7 @@ grazing-induced).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import numpy as np
@@ -63,7 +64,7 @@ from ._certificate import (
     switches_change,
     test_value,
 )
-from ._retry import rerun, special_rows
+from ._retry import refined_inside, rerun, special_rows
 
 # x_min this close to ±1 (at either end of a bracket): its count change is x_min's. Not
 # NEAR_GRAZING (1e-3): campaign set 75 has an interior grazing where x_min is 1.1e-4 from +1
@@ -101,41 +102,46 @@ def _unexplained(branch: Branch, j: int, refined=(0, 0)) -> bool:
     return bool(np.any(change > explained))
 
 
-def _refined(special: SpecialPoints) -> dict[int, np.ndarray]:
-    """Per bracket, the interior grazings listed in it at each flank (drive, back)."""
+def _refined(special: SpecialPoints, certified: np.ndarray) -> dict[int, np.ndarray]:
+    """Per bracket, the certified interior grazings listed in it at each flank (drive,
+    back): one whose refinement failed (a corrector lost in a long bracket: campaign set
+    70) explains nothing."""
     k = int(special.n)
     kinds, index = np.asarray(special.kind)[:k], np.asarray(special.index)[:k]
     refined = {}
-    for kind, j in zip(kinds, index, strict=True):
-        if kind in INTERIOR_GRAZINGS:
+    for kind, j, ok in zip(kinds, index, certified[:k], strict=True):
+        if kind in INTERIOR_GRAZINGS and ok:
             flank = int(kind == INTERIOR_GRAZING_BACK)
             refined.setdefault(int(j), np.zeros(2, int))[flank] += 1
     return refined
 
 
-def unexplained_switch_changes(branch: Branch, special: SpecialPoints) -> list[int]:
+def unexplained_switch_changes(
+    branch: Branch, special: SpecialPoints, certified: np.ndarray
+) -> list[int]:
     """Indices j of the brackets [j − 1, j] across which a flank's switch count changes by
-    more than x_min's grazings and the interior grazings listed there in `special` explain
-    (one degree of freedom; none otherwise)."""
+    more than x_min's grazings and the interior grazings listed there in `special`
+    (`certified`: their certificates) explain (one degree of freedom; none otherwise)."""
     if branch.u.shape[-1] != 3:
         return []
-    refined = _refined(special)
+    refined = _refined(special, certified)
     zero = np.zeros(2, int)
     return [j for j in range(1, int(branch.n)) if _unexplained(branch, j, refined.get(j, zero))]
 
 
-def suspected_pairs(branch: Branch, special: SpecialPoints) -> list[int]:
+def suspected_pairs(branch: Branch, special: SpecialPoints, certified: np.ndarray) -> list[int]:
     """Indices j of the brackets [j − 1, j] across which an interior-grazing test function
     changes sign, within PAIR_NEAR of zero at both ends, while that flank's switch count
     does not change (so the loop did not refine it): two stationary points may have passed
     the flank inside the step, one each way (campaign set 178: a pair 4.6e-5 apart in ω̄),
-    or the nearest one changed identity (one degree of freedom; none otherwise)."""
+    or the nearest one changed identity (one degree of freedom; none otherwise;
+    `certified` as `unexplained_switch_changes`'s)."""
     if branch.u.shape[-1] != 3:
         return []
     interior = np.asarray(branch.measures.interior)
     counts = np.asarray(branch.measures.switches)
     psi = np.stack([interior[:, 0] - 1.0, interior[:, 1] + 1.0], axis=1)
-    refined, found = _refined(special), []
+    refined, found = _refined(special, certified), []
     for j in range(1, int(branch.n)):
         change = np.sign(psi[j - 1]) * np.sign(psi[j]) < 0
         near = np.maximum(np.abs(psi[j - 1]), np.abs(psi[j])) <= PAIR_NEAR
@@ -157,29 +163,14 @@ def _sub_bracket(fine: Branch, start: np.ndarray, along: np.ndarray, span: float
     return None
 
 
-def _refined_by_loop(fine: Branch, start, along, span: float) -> list[tuple[SpecialPoints, int]]:
-    """(source, row) of the certified interior grazings that the loop of a finer run
-    refined inside the parent bracket (from `start`, along `along`, `span` long)."""
-    if fine is None:
-        return []
-    sp = jax.tree.map(np.asarray, fine.special)
-    certified = certify(fine, sp).certified
-    found = []
-    for i in range(int(sp.n)):
-        eta = float(along @ (sp.u[i] - start))
-        inside = -1e-9 <= eta <= span * (1 + 1e-9) + 1e-12
-        if int(sp.kind[i]) in INTERIOR_GRAZINGS and certified[i] and inside:
-            found.append((sp, i))
-    return found
-
-
-def _listed(special: SpecialPoints, source: SpecialPoints, i: int, index: int) -> bool:
+def _listed(special: SpecialPoints, certified, source: SpecialPoints, i: int, index: int) -> bool:
     """Whether row i of `source`, found in bracket `index`, is listed in `special` already
-    (the same kind in that bracket, to AT_GRAZING in λ)."""
+    and certified there (`certified`: the certificates of `special`; the same kind in that
+    bracket, to AT_GRAZING in λ)."""
     k = int(special.n)
     kinds, at = np.asarray(special.kind)[:k], np.asarray(special.index)[:k]
     lam = np.asarray(special.u)[:k, -1]
-    same = (kinds == int(source.kind[i])) & (at == index)
+    same = (kinds == int(source.kind[i])) & (at == index) & np.asarray(certified[:k])
     return bool(np.any(np.abs(lam[same] - float(source.u[i, -1])) <= AT_GRAZING))
 
 
@@ -187,11 +178,8 @@ def first_look(branch: Branch, index: int, cont, compiled):
     """(rows, fine run): the interior grazings that a finer run of bracket [index − 1,
     index] refines there (each in a step of its own, where the loop's test function and
     the switch count change together), and that run."""
-    u, t = np.asarray(branch.u), np.asarray(branch.tangent)
-    start, along = u[index - 1], t[index - 1]
-    span = float(along @ (u[index] - start))
     fine = rerun(branch, index, cont, compiled, SUBSTEPS, CHUNK)
-    return _refined_by_loop(fine, start, along, span), fine
+    return refined_inside(fine, branch, index, INTERIOR_GRAZINGS), fine
 
 
 def locate(branch: Branch, index: int, cont, compiled, fine=None) -> tuple[Branch, int]:
@@ -246,13 +234,14 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
     """The special points with every interior grazing of the branch added (in branch order),
     and the transitions it induces moved onto it. `compiled` is the module of compiled entry
     points."""
-    counted = unexplained_switch_changes(branch, special)
-    brackets = sorted({*counted, *suspected_pairs(branch, special)})
-    if not brackets:
+    if branch.u.shape[-1] != 3:
         return special
     k = int(special.n)
     certificates = certify(branch, special)
-    rows = [(special, i, int(special.index[i])) for i in range(k)]
+    counted = unexplained_switch_changes(branch, special, certificates.certified)
+    brackets = sorted({*counted, *suspected_pairs(branch, special, certificates.certified)})
+    if not brackets:
+        return special
 
     def look(index):
         found, fine = first_look(branch, index, cont, compiled)
@@ -262,13 +251,24 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
 
     # (each in a thread: the compiled runs release the GIL, so two cores locate two at once)
     looked = thread_map(look, brackets)
-    located = []
+    found_again, located = set(), []
     for index, (found, nested) in zip(brackets, looked, strict=True):
-        rows += [
-            (source, i, index) for source, i in found if not _listed(special, source, i, index)
-        ]
+        found_again |= {(index, int(source.kind[i])) for source, i in found}
         if nested is not None:
             located.append((index, nested))
+            found_again.add((index, _kind(*nested)))
+    # (an uncertified interior grazing of a bracket gives way to those found there again;
+    # None keeps the rows of `special` in place for the moves below)
+    kinds, index = np.asarray(special.kind), np.asarray(special.index)
+    rows = [
+        (special, i, int(index[i]))
+        if certificates.certified[i] or (int(index[i]), int(kinds[i])) not in found_again
+        else None
+        for i in range(k)
+    ]
+    for index, (found, _) in zip(brackets, looked, strict=True):
+        listed = functools.partial(_listed, special, certificates.certified)
+        rows += [(s, i, index) for s, i in found if not listed(s, i, index)]
     for index, (fine, j) in located:
         kind, u = _kind(fine, j), np.asarray(fine.u)
         precision = float(abs(u[j, -1] - u[j - 1, -1]))
@@ -282,7 +282,10 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
         rows.append((grazing, 0, index))
         t_lam = np.asarray(fine.tangent)[:, -1]
         mu, x_min = np.asarray(fine.multipliers), np.asarray(fine.measures.x_min)
-        for r, (source, i, at) in enumerate(rows[:k]):
+        for r, row in enumerate(rows[:k]):
+            if row is None:
+                continue
+            source, i, at = row
             transition = int(source.kind[i])
             movable = at == index and transition in _TRANSITIONS and precision <= AT_GRAZING
             if not movable or certificates.certified[r]:
@@ -292,5 +295,5 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
                 value = ends[end - (j - 1)]
                 values = dict(precision=precision, test_value=value, residual=residual)
                 rows[r] = (_row(fine, end, transition, values), 0, index)
-    rows.sort(key=lambda row: row[2])
+    rows = sorted((row for row in rows if row is not None), key=lambda row: row[2])
     return special_rows(special, rows)

@@ -110,22 +110,28 @@ def special_rows(sp: SpecialPoints, rows: list[tuple[SpecialPoints, int, int]]) 
     return jax.tree.map(jax.device_put, result)
 
 
-def _refined_in_bracket(branch: Branch, index: int, kind: int, cont, compiled) -> list:
-    """(source, row) of the certified special points of `kind` that a finer run refines
-    inside the bracket [index − 1, index] of the branch."""
-    fine = rerun(branch, index, cont, compiled)
+def refined_inside(fine: Branch | None, branch: Branch, index: int, kinds) -> list:
+    """(source, row) of the certified special points of `kinds` that the finer run `fine`
+    of bracket [index − 1, index] of the branch refines inside it."""
     if fine is None:
         return []
-    fine_cert = certify(fine, fine.special)
+    sp = jax.tree.map(np.asarray, fine.special)  # (on the host: one transfer)
+    fine_cert = certify(fine, sp)
     u, t = np.asarray(branch.u), np.asarray(branch.tangent)
     span = float(t[index - 1] @ (u[index] - u[index - 1]))
     found = []
-    for j in range(int(fine.special.n)):
-        eta = float(t[index - 1] @ (np.asarray(fine.special.u[j]) - u[index - 1]))
+    for j in range(int(sp.n)):
+        eta = float(t[index - 1] @ (sp.u[j] - u[index - 1]))
         inside = -1e-9 <= eta <= span + 1e-9
-        if int(fine.special.kind[j]) == kind and fine_cert.certified[j] and inside:
-            found.append((fine.special, j))
+        if int(sp.kind[j]) in kinds and fine_cert.certified[j] and inside:
+            found.append((sp, j))
     return found
+
+
+def _refined_in_bracket(branch: Branch, index: int, kind: int, cont, compiled) -> list:
+    """(source, row) of the certified special points of `kind` that a finer run refines
+    inside the bracket [index − 1, index] of the branch."""
+    return refined_inside(rerun(branch, index, cont, compiled), branch, index, (kind,))
 
 
 def recertify(

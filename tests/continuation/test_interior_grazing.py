@@ -190,26 +190,29 @@ def test_a_pair_of_interior_grazings_inside_one_step_is_found(params, window, pa
         assert abs(counts[0] - counts[1]) == 2, counts
 
 
+def _scipy_nearest_stationary(model, s, n_periods: int = 1) -> float:
+    """X at the stationary point of SciPy's dense-sampled orbit through s nearest +1, the
+    global minimum left out (40,000 samples a period: its value to ~1e-8)."""
+    span = 2 * np.pi * n_periods / float(model.w)
+    times = np.linspace(0.0, span, 40_000 * n_periods, endpoint=False)
+    x = ref.flow(ref.params_of(model), np.asarray(s), span, t_eval=times).y_eval[:, 0]
+    low, high = _local_extrema(x)
+    stationary = np.flatnonzero(low | high)
+    others = stationary[stationary != np.argmin(x)]
+    return float(x[others[np.argmin(np.abs(x[others] - 1.0))]])
+
+
 def test_the_stationary_point_nearest_the_drive_flank_is_where_scipy_samples_it():
-    """Measures.interior (located by Newton along the orbit) against the local extrema of
-    SciPy's dense-sampled orbit, the global minimum left out: on the reference set at an
-    orbit whose interior minimum dips below +1 (4 switches) and one where it stays above."""
+    """Measures.interior (located by Newton along the orbit) against SciPy's dense-sampled
+    orbit, on the reference set at an orbit whose interior minimum dips below +1 (4
+    switches) and one where it stays above."""
     gear = hj.reference_gear()
     for w in (0.484, 0.5):
         orbit = hj.find_orbit(gear.to_model(w))
         measures = hj.measure_orbit(orbit.model, orbit.s)
-        period = 2 * np.pi / w
-        n = 40_000  # a sample every 1.6e-4 rad of mesh phase: an extremum's value to ~1e-8
-        times = np.linspace(0.0, period, n, endpoint=False)
-        flow = ref.flow(ref.params_of(orbit.model), np.asarray(orbit.s), period, t_eval=times)
-        x = flow.y_eval[:, 0]
-        low, high = _local_extrema(x)
-        stationary = np.flatnonzero(low | high)
-        others = stationary[stationary != np.argmin(x)]
-        nearest = x[others[np.argmin(np.abs(x[others] - 1.0))]]
+        nearest = _scipy_nearest_stationary(orbit.model, orbit.s)
         assert abs(float(measures.interior[0]) - nearest) < 1e-6, (w, nearest)
-        below = nearest < 1.0
-        assert int(measures.switches[0]) == (4 if below else 2)
+        assert int(measures.switches[0]) == (4 if nearest < 1.0 else 2)
 
 
 # Campaign set 103 (period 2): at a sharp corner of its branch an interior grazing (the
@@ -254,3 +257,67 @@ def test_an_interior_grazing_at_a_corner_and_the_fold_beside_it_are_certified():
             low, high = _local_extrema(x)
             assert x.min() < 0.0
             assert np.min(np.abs(x[low | high] - 1.0)) < 1e-6
+
+
+# Campaign set 70: one default step of 0.03 in ω̄ held an interior grazing (the drive-flank
+# switches 2 → 4); the loop's refinement of it failed (a corrector lost in the long bracket)
+# and listed it uncertified at 0.4217, 2.4e-3 off, which then counted as explaining the
+# count change. A failed one explains nothing now: the bracket is re-continued.
+SET_70 = dict(
+    zeta=0.06267126572491002,
+    Fm=0.32759954791869367,
+    stiffness=[
+        [0.11794740706342391, 0.3713796739348132],
+        [0.0769786545609441, 3.7790175116090667],
+        [0.0, 0.0],
+    ],
+    ste=[
+        [0.5398864492239348, 1.8647136931198636],
+        [0.044070672336189026, 4.7641653232345185],
+        [0.12715469681616062, 2.317662449937119],
+    ],
+)
+# Campaign set 183 (period 2): an interior grazing 1.3e-6 from a fold, where the loop's
+# refined orbit kept a shooting residual of 2.8e-7 (uncertified); the finer run of its
+# bracket refines it certified, but was taken for a repeat of the uncertified row.
+SET_183 = dict(
+    zeta=0.01409783754334998,
+    Fm=0.998630618520467,
+    stiffness=[
+        [0.181192672458372, 2.7495491025385186],
+        [0.24467119892472616, 1.8161124276971643],
+        [0.0, 0.0],
+    ],
+    ste=[
+        [0.5833276687269374, 1.018841559238505],
+        [0.17635175063073386, 2.0387352075191045],
+        [0.02424631601348915, 5.9005746245067225],
+    ],
+)
+
+
+@pytest.mark.parametrize(
+    "params, n_periods, window, expected",
+    [
+        (SET_70, 1, (0.3049797342312398, 0.6), 0.4241095),
+        (SET_183, 2, (0.26238705913267674, 0.35), 0.3184725),
+    ],
+    ids=["set70", "set183"],
+)
+def test_an_uncertified_interior_grazing_gives_way_to_a_finer_run(
+    params, n_periods, window, expected
+):
+    model = hj.Model.create(**params)
+    curve = hj.frequency_response(model, *window, n_periods=n_periods, progress=False)
+    rows = [
+        (i, row)
+        for i, row in enumerate(curve.special_points_table())
+        if row["interior"] and abs(row["w"] - expected) < 1e-5
+    ]
+    assert len(rows) == 1 and rows[0][1]["certified"], rows
+    i, row = rows[0]
+    assert abs(row["w"] - expected) < 1e-6
+    # SciPy's dense orbit through the listed state has a stationary point on +1.
+    u = np.asarray(curve.special.u[i])
+    at = model.with_w(float(u[-1]))
+    assert abs(_scipy_nearest_stationary(at, u[:-1], n_periods) - 1.0) < 1e-6
