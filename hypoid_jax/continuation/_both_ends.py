@@ -69,6 +69,9 @@ def _path_length(state: ContinuationState) -> float:
     return float(np.sum(np.linalg.norm(np.diff(u, axis=0), axis=1)))
 
 
+ALONE_GROWTH = 8  # a single run's chunks grow to this many times the first
+
+
 def _next_chunk(low, high, steps, minimum, travelled):
     """Evaluations for the next round: half of what the runs would take at their last
     round's pace to close the straight gap between their ends (the path between them is
@@ -101,15 +104,24 @@ def continue_from_both_ends(
     made (compilation and export caching are not done from two threads at once).
     """
 
+    # (the compiled call for these arguments, looked up once: its key costs ~3 ms a chunk)
+    specialised = getattr(advance, "specialised", None)
+    if specialised is not None:
+        advance = specialised(low, cont, jax.device_put(np.int64(steps)))
+
     def chunk(state, evaluations):
         return jax.block_until_ready(advance(state, cont, jax.device_put(np.int64(evaluations))))
 
     steps = minimum = int(steps)
+    alone = minimum
     travelled = None
     with ThreadPoolExecutor(max_workers=2) as pool:
         while not bool(low.done):
             if high is None:
-                low = chunk(low, minimum)
+                # One run: chunks double up to ALONE_GROWTH× the first (each call costs ~5 ms
+                # on the host; the state evolves the same in any chunks).
+                low = chunk(low, alone)
+                alone = min(2 * alone, ALONE_GROWTH * minimum)
             else:
                 low_next = pool.submit(chunk, low, steps)
                 high_next = pool.submit(chunk, high, steps)

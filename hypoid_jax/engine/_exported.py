@@ -82,6 +82,11 @@ def _cache_dir() -> Path | None:
     return Path(directory) / "exported" if directory else None
 
 
+def _on(x, device) -> bool:
+    """Whether x is an array committed to `device` alone."""
+    return isinstance(x, jax.Array) and x.committed and x.devices() == {device}
+
+
 class exported:
     """`fn(state, *rest) -> state'` with the same structure, jitted and export-cached.
 
@@ -177,7 +182,9 @@ class exported:
             # fresh (uncommitted) state and a returned (committed) one would otherwise
             # compile twice.
             leaves_ = jax.tree.leaves(eqx.filter(args_, eqx.is_array))
-            out = call(*jax.device_put(leaves_, device))
+            # (a returned state is committed there already: putting its ~200 leaves again
+            # cost ~3 ms a call)
+            out = call(*(x if _on(x, device) else jax.device_put(x, device) for x in leaves_))
             if self.returns_dict:
                 return out
             state_dynamic, state_static = eqx.partition(args_[0], eqx.is_array)

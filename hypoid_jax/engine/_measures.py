@@ -5,6 +5,7 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax import lax
 from jaxtyping import Array, Complex, Float, Int
 
 from ..model import (
@@ -181,7 +182,7 @@ def _located_extremes(model, integrator, stats: OrbitStatistics):
     best = stats.best  # rows as OrbitStatistics.best: [value, θ, state, θ_lo, θ_hi]
     is_force = jnp.arange(best.shape[0]) == FORCE_MAX
 
-    def locate(t0, y0, lo, hi, force_row):
+    def locate(model, t0, y0, lo, hi, force_row):
         region = region_of(model, y0)
         contact = mesh_region(model, region)
 
@@ -192,7 +193,15 @@ def _located_extremes(model, integrator, stats: OrbitStatistics):
         t, y = _stationary_point(model, integrator, t0, y0, lo, hi, value)
         return value(model, t, y), t
 
-    located, phase = jax.vmap(locate)(best[:, 1], best[:, 2:-2], best[:, -2], best[:, -1], is_force)
+    def rows(model, best, is_force):
+        return jax.vmap(locate, in_axes=(None, 0, 0, 0, 0, 0))(
+            model, best[:, 1], best[:, 2:-2], best[:, -2], best[:, -1], is_force
+        )
+
+    # (the nearest rows are test functions only: no derivatives carried through them)
+    extremes = rows(model, best[:NEAREST], is_force[:NEAREST])
+    nearest = rows(*lax.stop_gradient((model, best[NEAREST:])), is_force[NEAREST:])
+    located, phase = (jnp.concatenate([a, b]) for a, b in zip(extremes, nearest, strict=True))
     interior = _interior(best, located, phase, stats.n_periods)
     force_max = jnp.maximum(best[FORCE_MAX, 0], located[FORCE_MAX])
     return located[X_MAX], located[X_MIN], force_max, interior
