@@ -75,7 +75,8 @@ def frequency_response(
             [X, X'] of the orbit's state at mesh phase 0 at w_min (or an Orbit, whose .s is
             used), corrected by Newton.
         progress: show a progress bar (the fraction of the range reached, and the points).
-        chunk: evaluations per compiled call between progress updates and checkpoints.
+        chunk: evaluations per compiled call between progress updates and checkpoints (a
+            single run's chunks then double, up to 8× this).
         checkpoint: a file; the loop state is saved there after each chunk, and a run
             with the same problem and settings resumes from it (a file from another
             problem is an error, never overwritten).
