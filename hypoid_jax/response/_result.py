@@ -366,7 +366,10 @@ class FrequencyResponse:
             lines.append(head)
             doubtful = []
             for row in table:
-                kind = row["type"] + (f" ({row['surface']})" if row["surface"] else "")
+                where = row["surface"] and row["surface"] + (
+                    ", interior" if row["interior"] else ""
+                )
+                kind = row["type"] + (f" ({where})" if where else "")
                 kind += " (grazing-induced)" if row["grazing_induced"] else ""
                 rpm = f"{row['rpm']:8.0f}" if row["rpm"] is not None else f"{'-':>8}"
                 amp = _fmt(row["amplitude"], 10, 4)

@@ -41,6 +41,7 @@ def _interior(curve):
 def test_the_interior_grazing_is_listed_and_certified(curve):
     i, row = _interior(curve)
     assert row["certified"], row["reason"]
+    assert "grazing (contact_loss, interior)" in curve.summary()
     assert abs(row["w"] - 0.48420) < 1e-4
     assert row["precision"] <= 1e-6
     # The global minimum is far below the drive flank: no grazing of x_min here.
