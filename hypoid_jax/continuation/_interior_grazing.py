@@ -54,6 +54,7 @@ from ._bifurcation import (
     INTERIOR_GRAZINGS,
     PERIOD_DOUBLING,
     SpecialPoints,
+    interior_tests,
 )
 from ._branch import Branch
 from ._certificate import (
@@ -140,7 +141,7 @@ def suspected_pairs(branch: Branch, special: SpecialPoints, certified: np.ndarra
         return []
     interior = np.asarray(branch.measures.interior)
     counts = np.asarray(branch.measures.switches)
-    psi = np.stack([interior[:, 0] - 1.0, interior[:, 1] + 1.0], axis=1)
+    psi = np.stack(interior_tests(interior, 2, np), axis=1)  # (drive, back)
     refined, found = _refined(special, certified), []
     for j in range(1, int(branch.n)):
         change = np.sign(psi[j - 1]) * np.sign(psi[j]) < 0
@@ -266,8 +267,8 @@ def add_interior_grazings(branch: Branch, special: SpecialPoints, cont, compiled
         else None
         for i in range(k)
     ]
+    listed = functools.partial(_listed, special, certificates.certified)
     for index, (found, _) in zip(brackets, looked, strict=True):
-        listed = functools.partial(_listed, special, certificates.certified)
         rows += [(s, i, index) for s, i in found if not listed(s, i, index)]
     for index, (fine, j) in located:
         kind, u = _kind(fine, j), np.asarray(fine.u)
